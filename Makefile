@@ -1,0 +1,31 @@
+# Two entry points for a fresh machine (both create .venv on first use):
+#   make demo   - the main job: design reports and figures of the built-in rigs, into out/
+#   make test   - lint, type check and the test suite
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+OUT ?= out
+
+.PHONY: demo test lint pytest clean
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/wdopt demo --out $(OUT)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+pytest: $(STAMP)
+	$(VENV)/bin/pytest -n 2 -q
+
+test: lint pytest
+
+clean:
+	rm -rf $(OUT) .pytest_cache .mypy_cache .ruff_cache

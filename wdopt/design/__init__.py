@@ -1,0 +1,1 @@
+"""Design tools: derived rig quantities (report), figures and the demo job."""

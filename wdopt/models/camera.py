@@ -1,0 +1,388 @@
+"""Pinhole camera with Brown-Conrady distortion over flat ground.
+
+Frames (see STYLE.md section 4):
+
+* machine: x forward, y left, z up; the ground is the plane z = 0.
+* camera: OpenCV convention, x to the image right, y to the image bottom, z along the optical axis.
+* image: pixels (u, v) as OpenCV uses them: u to the right, v down, pixel centres on integers.
+
+A camera with zero tilt, roll and yaw looks straight down with the top of the image towards the
+machine's forward direction. ``tilt_rad`` turns the optical axis forward from the vertical (Li
+2015 Fig. 6a), ``yaw_rad`` turns it about the vertical (left positive) and ``roll_rad`` turns the
+image about the optical axis. All functions are pure ``jax.numpy`` and are jit-, vmap- and
+grad-safe; points carry their coordinates on the last axis and any leading batch axes.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+from jax.typing import ArrayLike
+
+_UNDISTORT_NEWTON_STEPS = 12
+
+
+class PinholeCamera(eqx.Module):
+    """Intrinsics, distortion and mounting of a camera over flat ground, SI units.
+
+    Attributes:
+        fx_px, fy_px: focal lengths in pixels.
+        cx_px, cy_px: principal point in OpenCV pixel coordinates.
+        k1, k2, p1, p2, k3: Brown-Conrady coefficients in OpenCV's order.
+        mount_height_m: height of the optical centre above the ground (> 0).
+        tilt_rad: forward tilt of the optical axis from the vertical.
+        roll_rad: rotation of the image about the optical axis.
+        yaw_rad: rotation of the viewing direction about the vertical, left positive.
+        x_m, y_m: position of the optical centre in the machine frame.
+        image_width_px, image_height_px: image size (static).
+    """
+
+    fx_px: ArrayLike
+    fy_px: ArrayLike
+    cx_px: ArrayLike
+    cy_px: ArrayLike
+    mount_height_m: ArrayLike
+    tilt_rad: ArrayLike
+    k1: ArrayLike = 0.0
+    k2: ArrayLike = 0.0
+    p1: ArrayLike = 0.0
+    p2: ArrayLike = 0.0
+    k3: ArrayLike = 0.0
+    roll_rad: ArrayLike = 0.0
+    yaw_rad: ArrayLike = 0.0
+    x_m: ArrayLike = 0.0
+    y_m: ArrayLike = 0.0
+    image_width_px: int = eqx.field(static=True, default=640)
+    image_height_px: int = eqx.field(static=True, default=480)
+
+
+def _rot_x(a: ArrayLike) -> Array:
+    c, s = jnp.cos(a), jnp.sin(a)
+    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
+    return jnp.stack(
+        [jnp.stack([one, zero, zero]), jnp.stack([zero, c, -s]), jnp.stack([zero, s, c])]
+    )
+
+
+def _rot_y(a: ArrayLike) -> Array:
+    c, s = jnp.cos(a), jnp.sin(a)
+    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
+    return jnp.stack(
+        [jnp.stack([c, zero, s]), jnp.stack([zero, one, zero]), jnp.stack([-s, zero, c])]
+    )
+
+
+def _rot_z(a: ArrayLike) -> Array:
+    c, s = jnp.cos(a), jnp.sin(a)
+    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
+    return jnp.stack(
+        [jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]), jnp.stack([zero, zero, one])]
+    )
+
+
+# Columns are the camera axes in the machine frame for a camera looking straight down, image top
+# forward: camera x = machine -y (right), camera y = machine -x (back), camera z = machine -z
+# (down).
+_MACHINE_FROM_CAMERA_NADIR = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def machine_from_camera_rotation(cam: PinholeCamera) -> Array:
+    """Return the 3x3 rotation taking camera-frame vectors to the machine frame.
+
+    The composition is yaw about machine z, then the forward tilt (a rotation about machine y by
+    -tilt, which turns the optical axis from straight down towards +x), then the nadir mounting,
+    then roll about the optical axis.
+    """
+    return (
+        _rot_z(cam.yaw_rad)
+        @ _rot_y(-jnp.asarray(cam.tilt_rad))
+        @ jnp.asarray(_MACHINE_FROM_CAMERA_NADIR, dtype=jnp.result_type(cam.tilt_rad, float))
+        @ _rot_z(cam.roll_rad)
+    )
+
+
+def camera_centre_in_machine(cam: PinholeCamera) -> Array:
+    """Return the optical centre (x, y, z) in the machine frame, metres."""
+    return jnp.stack(jnp.broadcast_arrays(cam.x_m, cam.y_m, cam.mount_height_m)).astype(
+        jnp.result_type(cam.mount_height_m, float)
+    )
+
+
+def distort_normalized(cam: PinholeCamera, xy: ArrayLike) -> Array:
+    """Apply Brown-Conrady distortion (OpenCV's model) to normalised image coordinates (..., 2)."""
+    xy = jnp.asarray(xy)
+    x, y = xy[..., 0], xy[..., 1]
+    r2 = x * x + y * y
+    radial = 1.0 + cam.k1 * r2 + cam.k2 * r2 * r2 + cam.k3 * r2 * r2 * r2
+    xd = x * radial + 2.0 * cam.p1 * x * y + cam.p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + cam.p1 * (r2 + 2.0 * y * y) + 2.0 * cam.p2 * x * y
+    return jnp.stack([xd, yd], axis=-1)
+
+
+def undistort_normalized(cam: PinholeCamera, xy_distorted: ArrayLike) -> Array:
+    """Invert :func:`distort_normalized` by a fixed number of Newton steps (..., 2).
+
+    Newton on the 2x2 distortion Jacobian converges quadratically for the moderate distortion of
+    real lenses; a fixed step count keeps the function jit/vmap/grad-safe. Starting point: the
+    distorted coordinates themselves.
+    """
+    target = jnp.asarray(xy_distorted)
+    flat = target.reshape(-1, 2)
+
+    def solve_one(t: Array) -> Array:
+        def step(_: int, xy: Array) -> Array:
+            residual = distort_normalized(cam, xy) - t
+            jac = jax.jacfwd(lambda p: distort_normalized(cam, p))(xy)
+            return xy - jnp.linalg.solve(jac, residual)
+
+        return jax.lax.fori_loop(0, _UNDISTORT_NEWTON_STEPS, step, t)
+
+    return jax.vmap(solve_one)(flat).reshape(target.shape)
+
+
+def intrinsic_matrix(cam: PinholeCamera) -> Array:
+    """Return the 3x3 intrinsic matrix K."""
+    zero = jnp.zeros_like(jnp.asarray(cam.fx_px, dtype=float))
+    one = jnp.ones_like(zero)
+    return jnp.stack(
+        [
+            jnp.stack([cam.fx_px + zero, zero, cam.cx_px + zero]),
+            jnp.stack([zero, cam.fy_px + zero, cam.cy_px + zero]),
+            jnp.stack([zero, zero, one]),
+        ]
+    )
+
+
+def machine_to_camera(cam: PinholeCamera, points_in_machine: ArrayLike) -> Array:
+    """Transform points (..., 3) from the machine frame into the camera frame."""
+    r = machine_from_camera_rotation(cam)
+    rel = jnp.asarray(points_in_machine) - camera_centre_in_machine(cam)
+    return rel @ r  # row-vector form of R^T (p - C)
+
+
+def project_to_image(cam: PinholeCamera, points_in_machine: ArrayLike) -> Array:
+    """Project machine-frame points (..., 3) to distorted pixel coordinates (..., 2).
+
+    Points behind the camera (camera z <= 0) have no image and give NaN.
+    """
+    pc = machine_to_camera(cam, points_in_machine)
+    z = pc[..., 2]
+    in_front = z > 0.0
+    safe_z = jnp.where(in_front, z, 1.0)  # double-where: finite gradients where the point is behind
+    xy = pc[..., :2] / safe_z[..., None]
+    xyd = distort_normalized(cam, xy)
+    u = cam.fx_px * xyd[..., 0] + cam.cx_px
+    v = cam.fy_px * xyd[..., 1] + cam.cy_px
+    uv = jnp.stack([u, v], axis=-1)
+    return jnp.where(in_front[..., None], uv, jnp.nan)
+
+
+def ground_to_image(cam: PinholeCamera, points_on_ground: ArrayLike) -> Array:
+    """Project ground points (..., 2), machine frame (x, y) at z = 0, to pixels (..., 2)."""
+    g = jnp.asarray(points_on_ground)
+    p3 = jnp.concatenate([g, jnp.zeros_like(g[..., :1])], axis=-1)
+    return project_to_image(cam, p3)
+
+
+def pixel_rays_in_machine(cam: PinholeCamera, pixels: ArrayLike) -> Array:
+    """Return the viewing-ray directions (..., 3) in the machine frame for pixels (..., 2).
+
+    Each ray is scaled so that its camera-frame z component is one.
+    """
+    uv = jnp.asarray(pixels)
+    xd = (uv[..., 0] - cam.cx_px) / cam.fx_px
+    yd = (uv[..., 1] - cam.cy_px) / cam.fy_px
+    xy = undistort_normalized(cam, jnp.stack([xd, yd], axis=-1))
+    ray_c = jnp.concatenate([xy, jnp.ones_like(xy[..., :1])], axis=-1)
+    return ray_c @ machine_from_camera_rotation(cam).T
+
+
+def is_ground_visible(cam: PinholeCamera, pixels: ArrayLike) -> Array:
+    """Return True where the pixel's viewing ray meets the ground in front of the camera."""
+    return pixel_rays_in_machine(cam, pixels)[..., 2] < 0.0
+
+
+def image_to_ground(cam: PinholeCamera, pixels: ArrayLike) -> Array:
+    """Back-project pixels (..., 2) onto the ground plane; returns machine (x, y), metres (..., 2).
+
+    Pixels whose ray does not descend to the ground (at or above the horizon) give NaN; use
+    :func:`is_ground_visible` to test. Gradients stay finite for the valid pixels of a batch.
+    """
+    ray = pixel_rays_in_machine(cam, pixels)
+    dz = ray[..., 2]
+    hits = dz < 0.0
+    safe_dz = jnp.where(hits, dz, -1.0)
+    t = cam.mount_height_m / (-safe_dz)
+    centre = camera_centre_in_machine(cam)
+    xy = centre[:2] + t[..., None] * ray[..., :2]
+    return jnp.where(hits[..., None], xy, jnp.nan)
+
+
+def image_corners_px(cam: PinholeCamera) -> Array:
+    """Return the outer image corners (4, 2): top-left, top-right, bottom-right, bottom-left.
+
+    The corners are the outer edges of the corner pixels (OpenCV pixel centres are integers).
+    """
+    w = cam.image_width_px - 0.5
+    h = cam.image_height_px - 0.5
+    return jnp.array([[-0.5, -0.5], [w, -0.5], [w, h], [-0.5, h]])
+
+
+def ground_footprint(cam: PinholeCamera) -> Array:
+    """Return the ground corners (4, 2) of the image in the machine frame, metres.
+
+    Order as :func:`image_corners_px`: far-left, far-right, near-right, near-left for a forward-
+    looking camera. Corners above the horizon are NaN.
+    """
+    return image_to_ground(cam, image_corners_px(cam))
+
+
+def ground_sampling_distance(cam: PinholeCamera, pixels: ArrayLike) -> Array:
+    """Return the ground length (..., 2) spanned by one pixel step in u and in v, metres/px.
+
+    Computed from the Jacobian of :func:`image_to_ground`; column norms give the metres per pixel
+    along the image's u and v directions.
+    """
+    uv = jnp.asarray(pixels)
+    flat = uv.reshape(-1, 2)
+    jac = jax.vmap(jax.jacfwd(lambda p: image_to_ground(cam, p)))(flat)  # (n, 2 ground, 2 pixel)
+    gsd = jnp.linalg.norm(jac, axis=-2)
+    return gsd.reshape(uv.shape)
+
+
+def footprint_row_interval(footprint: ArrayLike, row_y_m: ArrayLike) -> tuple[Array, Array]:
+    """Return the (x_min, x_max) where the ground line y = row_y crosses a convex footprint.
+
+    Args:
+        footprint: (4, 2) convex quadrilateral, machine frame.
+        row_y_m: lateral position(s) of the row lines, any shape.
+
+    Returns:
+        Two arrays of row_y's shape; NaN where the line misses the footprint.
+    """
+    fp = jnp.asarray(footprint)
+    y = jnp.asarray(row_y_m)[..., None]
+    a, b = fp, jnp.roll(fp, -1, axis=0)
+    dy = b[:, 1] - a[:, 1]
+    safe_dy = jnp.where(dy == 0.0, 1.0, dy)
+    s = (y - a[:, 1]) / safe_dy
+    crosses = (dy != 0.0) & (s >= 0.0) & (s <= 1.0)
+    x = a[:, 0] + s * (b[:, 0] - a[:, 0])
+    x_min = jnp.min(jnp.where(crosses, x, jnp.inf), axis=-1)
+    x_max = jnp.max(jnp.where(crosses, x, -jnp.inf), axis=-1)
+    ok = jnp.any(crosses, axis=-1)
+    return jnp.where(ok, x_min, jnp.nan), jnp.where(ok, x_max, jnp.nan)
+
+
+def is_row_fully_in_view(footprint: ArrayLike, row_y_m: ArrayLike) -> Array:
+    """Return True where the row line crosses both the far (top) and near (bottom) image edges."""
+    fp = jnp.asarray(footprint)
+    y = jnp.asarray(row_y_m)
+
+    def crosses(a: Array, b: Array) -> Array:
+        lo, hi = jnp.minimum(a[1], b[1]), jnp.maximum(a[1], b[1])
+        return (y >= lo) & (y <= hi)
+
+    return crosses(fp[0], fp[1]) & crosses(fp[2], fp[3])
+
+
+# --- Li et al. 2015, the paper's special case -----------------------------------------------------
+#
+# Li's world frame (Fig. 6b): origin where the optical axis meets the ground, x_w lateral to the
+# image right, y_w forward. Li's image frame: x_i = u, y_i counted up the image from the bottom row,
+# so y_i = (I_y - 1) - v ("i increases from 0 to 479 up the image", eq. 3). The paper's principal
+# point (I_x/2, I_y/2) in those coordinates is cx = I_x/2, cy = I_y/2 - 1 in OpenCV pixels.
+#
+# Z in eqs. (2), (6), (7) is the distance from the optical centre to the ground along the optical
+# axis, Z = h / cos(phi) for mounting height h and tilt phi. Derivation: a pixel offset (a, b) from
+# the principal point (b up the image) has the camera-frame ray (a, -b, f). Its vertical drop per
+# unit of ray parameter is f cos(phi) - b sin(phi), so it meets the ground at scale
+# s = h / (f cos(phi) - b sin(phi)); the lateral coordinate is
+# s a = (h / cos(phi)) a / (f - b tan(phi)), which is eq. (6) with Z = h / cos(phi); the forward
+# distance from the axis point is h tan(phi + beta) - h tan(phi) with tan(beta) = b / f, which
+# simplifies to (h / cos(phi)) b / (f cos(phi) - b sin(phi)), eq. (7).
+
+
+def li2015_axis_distance_m(mount_height_m: ArrayLike, tilt_rad: ArrayLike) -> Array:
+    """Return Li's Z: the optical-axis distance to the ground, h / cos(phi)."""
+    return jnp.asarray(mount_height_m) / jnp.cos(tilt_rad)
+
+
+def li2015_world_from_image(
+    x_i: ArrayLike,
+    y_i: ArrayLike,
+    *,
+    focal_px: ArrayLike,
+    tilt_rad: ArrayLike,
+    axis_distance_m: ArrayLike,
+    width_px: int,
+    height_px: int,
+) -> tuple[Array, Array]:
+    """Return Li's world (x_w, y_w) from image (x_i, y_i), eqs. (6) and (7)."""
+    a = jnp.asarray(x_i) - width_px / 2
+    b = jnp.asarray(y_i) - height_px / 2
+    z = jnp.asarray(axis_distance_m)
+    x_w = z * a / (focal_px - b * jnp.tan(tilt_rad))  # Li 2015 eq. (6)
+    y_w = z * b / (focal_px * jnp.cos(tilt_rad) - b * jnp.sin(tilt_rad))  # eq. (7)
+    return x_w, y_w
+
+
+def li2015_boundary_x_image(
+    x_w: ArrayLike,
+    y_i: ArrayLike,
+    *,
+    focal_px: ArrayLike,
+    tilt_rad: ArrayLike,
+    axis_distance_m: ArrayLike,
+    width_px: int,
+    height_px: int,
+) -> Array:
+    """Return the image abscissa x_i of the ground line at lateral x_w on image line y_i (eq. 2)."""
+    b = jnp.asarray(y_i) - height_px / 2
+    return jnp.asarray(x_w) * (focal_px - b * jnp.tan(tilt_rad)) / axis_distance_m + width_px / 2
+
+
+def li2015_width_factor(
+    y_i: ArrayLike, *, focal_px: ArrayLike, tilt_rad: ArrayLike, height_px: int
+) -> Array:
+    """Return Li's perspective factor W_0 / W_i for image line y_i, eq. (3).
+
+    A target region of fixed ground width has image width proportional to f - (y_i - I_y/2) tan(phi)
+    (eq. 2), so the factor is that quantity at the bottom line (y_i = 0) over its value at y_i.
+    """
+    t = jnp.tan(tilt_rad)
+    w0 = focal_px - (0.0 - height_px / 2) * t
+    wi = focal_px - (jnp.asarray(y_i) - height_px / 2) * t
+    return jnp.asarray(w0 / wi)
+
+
+def li2015_camera(
+    *, focal_px: float, tilt_rad: float, mount_height_m: float, width_px: int, height_px: int
+) -> PinholeCamera:
+    """Return the distortion-free camera of Li's eqs. (2), (6), (7), optical centre at x = y = 0."""
+    return PinholeCamera(
+        fx_px=focal_px,
+        fy_px=focal_px,
+        cx_px=width_px / 2,
+        cy_px=height_px / 2 - 1,
+        mount_height_m=mount_height_m,
+        tilt_rad=tilt_rad,
+        image_width_px=width_px,
+        image_height_px=height_px,
+    )
+
+
+def li2015_from_machine(cam: PinholeCamera, points_on_ground: ArrayLike) -> Array:
+    """Express machine-frame ground points (..., 2) in Li's world frame (x_w, y_w)."""
+    g = jnp.asarray(points_on_ground)
+    axis_x = cam.x_m + cam.mount_height_m * jnp.tan(cam.tilt_rad)
+    return jnp.stack([-(g[..., 1] - cam.y_m), g[..., 0] - axis_x], axis=-1)
+
+
+def li2015_image_from_pixels(cam: PinholeCamera, pixels: ArrayLike) -> Array:
+    """Express OpenCV pixels (..., 2) in Li's image coordinates (x_i, y_i)."""
+    uv = jnp.asarray(pixels)
+    return jnp.stack([uv[..., 0], (cam.image_height_px - 1) - uv[..., 1]], axis=-1)
