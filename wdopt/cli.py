@@ -66,6 +66,75 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_plan(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from wdopt.plan import allocation, planner, targets
+
+    rig = rigs.load(args.rig)
+    if not rig.gimbals:
+        raise CliError(f"{args.rig}: the rig has no [[gimbal]] section to plan for")
+    if rig.laser is None:
+        raise CliError(f"{args.rig}: the rig has no [laser] section (dwell per target)")
+    if args.gimbals > len(rig.gimbals):
+        raise CliError(f"--gimbals {args.gimbals}: {args.rig} has {len(rig.gimbals)} gimbal(s)")
+    specs = rig.gimbals[: args.gimbals]
+    gimbals = [rigs.gimbal_model(s) for s in specs]
+    names = [s.name or f"gimbal {i + 1}" for i, s in enumerate(specs)]
+    settings = planner.Settings(
+        split_axis=args.split_axis,
+        direction=args.direction,
+        size_is=args.size_is,
+        objective=args.objective,
+        seed=args.seed,
+        kicks=args.kicks if args.kicks is not None else planner.Settings().kicks,
+    )
+    frames: list[tuple[str, np.ndarray, np.ndarray | None]] = []
+    if args.targets:
+        for path in args.targets:
+            xy, file_lines = targets.read_targets_table(path)
+            frames.append((path, xy, file_lines))
+    else:
+        rng = np.random.default_rng(args.seed)
+        for k in range(args.instances):
+            frames.append((f"random #{k + 1}", targets.random_targets(gimbals, args.random, rng),
+                           None))  # fmt: skip
+    for source, xy, lines in frames:  # validate every frame before planning any
+        if not args.skip_unreachable:
+            reach = planner.reach_matrix(gimbals, xy)
+            targets.check_reachable(xy, reach, source=source, lines=lines)
+    results = []
+    for source, xy, _ in frames:
+        plan = allocation.allocate(gimbals, names, xy, args.method, settings,
+                                   dwell_s=rig.laser.dwell_s, strategy=args.allocation)  # fmt: skip
+        results.append({"source": source, **plan.to_json()})
+    if args.json:
+        _print_json(results if len(results) > 1 else results[0])
+    else:
+        for r in results:
+            print(f"== {r['source']}: {len(r['targets_m'])} targets, method {r['method']}")
+            for i, name in enumerate(r["gimbals"]):
+                extra = f", segment size {r['segment_size'][i]}" if "segment_size" in r else ""
+                print(f"  {name:<8} {len(r['order'][i]):>4} targets  route "
+                      f"{r['route_angle_deg'][i]:8.1f} deg  travel {r['travel_s'][i]:6.2f} s  "
+                      f"dwell {r['dwell_s'][i]:6.2f} s{extra}")  # fmt: skip
+            print(
+                f"  makespan {r['total_s']['makespan']:.2f} s"
+                + (f"  unreachable: {r['unreachable']}" if r["unreachable"] else "")
+            )
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of the `wdopt` command."""
     parser = argparse.ArgumentParser(
@@ -84,6 +153,60 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--json", action="store_true", help="JSON in SI instead of a table")
     rep.set_defaults(func=_cmd_rig_report)
 
+    plan = sub.add_parser("plan", help="order laser targets for a frame (Xiong 2017 planning)")
+    plan.add_argument("--rig", required=True, help="rig TOML file with [[gimbal]] and [laser]")
+    source = plan.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--targets",
+        nargs="+",
+        metavar="CSV",
+        help="CSV file(s) with columns x_m,y_m (machine frame); one plan each",
+    )
+    source.add_argument(
+        "--random",
+        type=_positive_int,
+        metavar="N",
+        help="draw N targets uniformly over the reachable area",
+    )
+    plan.add_argument(
+        "--instances",
+        type=_positive_int,
+        default=1,
+        metavar="K",
+        help="with --random: K independent seeded instances",
+    )
+    plan.add_argument(
+        "--method", choices=["random", "follow-x", "segmentation", "best"], default="segmentation"
+    )
+    plan.add_argument(
+        "--gimbals",
+        type=int,
+        choices=[1, 2],
+        default=2,
+        help="treat with the first gimbal only, or both in parallel",
+    )
+    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument(
+        "--split-axis",
+        choices=["x", "y"],
+        default="y",
+        help="machine axis of the paper's x (default y, the image's long side)",
+    )
+    plan.add_argument("--direction", choices=["alternate", "same"], default="alternate")
+    plan.add_argument("--size-is", choices=["targets", "blocks"], default="targets")
+    plan.add_argument("--objective", choices=["angle", "time"], default="angle")
+    plan.add_argument("--allocation", choices=["makespan", "position"], default="makespan")
+    plan.add_argument(
+        "--kicks", type=_positive_int, default=None, help="perturbation rounds of --method best"
+    )
+    plan.add_argument(
+        "--skip-unreachable",
+        action="store_true",
+        help="plan the reachable targets and list the others instead of failing",
+    )
+    plan.add_argument("--json", action="store_true")
+    plan.set_defaults(func=_cmd_plan)
+
     demo = sub.add_parser("demo", help="the main job: reports and figures of the built-in rigs")
     demo.add_argument("--out", default="out", help="output folder (default: out)")
     demo.add_argument("--rig", action="append", help="rig file (repeatable; default: rigs/*.toml)")
@@ -97,10 +220,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _enable_x64()
     from wdopt.design.report import ReportError
+    from wdopt.plan.targets import TargetsError
 
     try:
         return int(args.func(args))
-    except (rigs.RigError, ReportError, CliError) as exc:
+    except (rigs.RigError, ReportError, CliError, TargetsError) as exc:
         print(f"wdopt: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:

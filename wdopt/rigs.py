@@ -18,6 +18,7 @@ import equinox as eqx
 from wdopt import _rig_schema as schema
 from wdopt._units import si_to_unit
 from wdopt.models.camera import PinholeCamera
+from wdopt.models.gimbal import Gimbal
 
 
 class RigError(ValueError):
@@ -409,3 +410,19 @@ def builtin_rig_paths() -> list[Path]:
     """Return the rig files shipped in the repository's ``rigs/`` folder, sorted by name."""
     root = Path(__file__).resolve().parent.parent / "rigs"
     return sorted(root.glob("*.toml"))
+
+
+def gimbal_model(spec: GimbalSpec) -> Gimbal:
+    """Build the gimbal model of a rig's [[gimbal]] entry (no acceleration limit if none given)."""
+    return Gimbal(
+        height_m=spec.height_m,
+        x_m=spec.x_m,
+        y_m=spec.y_m,
+        step_rad=spec.step_rad,
+        speed_rad_per_s=spec.speed_rad_per_s,
+        accel_rad_per_s2=spec.accel_rad_per_s2 if spec.accel_rad_per_s2 is not None else math.inf,
+        reach_x_min_m=spec.reach_x_m[0],
+        reach_x_max_m=spec.reach_x_m[1],
+        reach_y_min_m=spec.reach_y_m[0],
+        reach_y_max_m=spec.reach_y_m[1],
+    )

@@ -17,11 +17,11 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Wedge
 
+from wdopt._numeric import scalar
 from wdopt.design import report as rp
-from wdopt.design.report import scalar
 from wdopt.models import blade as bl
 from wdopt.models import gimbal as gm
-from wdopt.rigs import Rig
+from wdopt.rigs import Rig, gimbal_model
 
 
 def _top_view(ax: Axes, title: str) -> None:
@@ -115,7 +115,7 @@ def gimbal_panel(fig: Figure, ax: Axes, rig: Rig) -> None:
     """Map the paper's ground resolution (eqn 1 cell, larger of the two axes) of every gimbal."""
     mesh = None
     for spec in rig.gimbals:
-        g = rp.gimbal_from_spec(spec)
+        g = gimbal_model(spec)
         res, grid = gm.resolution_map(g, nx=61, ny=61, model="separable", smooth=True)
         worst = 1e3 * np.asarray(res).max(axis=-1)
         xy = np.asarray(grid)

@@ -14,17 +14,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from wdopt._numeric import scalar
 from wdopt.models import blade as bl
 from wdopt.models import camera as cm
 from wdopt.models import gimbal as gm
-from wdopt.rigs import Blade, Rig
+from wdopt.rigs import Blade, Rig, gimbal_model
 
 _GIMBAL_MAP_POINTS = 81
-
-
-def scalar(x: Any) -> float:
-    """Return a Python float from a scalar array or number (for JSON and printing)."""
-    return float(np.asarray(x))
 
 
 class ReportError(ValueError):
@@ -198,7 +194,7 @@ def gimbal_report(rig: Rig) -> dict[str, Any]:
     per: list[dict[str, Any]] = []
     n = _GIMBAL_MAP_POINTS
     for spec in rig.gimbals:
-        g = gimbal_from_spec(spec)
+        g = gimbal_model(spec)
         sep, grid = gm.resolution_map(g, nx=n, ny=n, model="separable")
         exact, _ = gm.resolution_map(g, nx=n, ny=n, model="exact", smooth=True)
         err = np.asarray(gm.pointing_error_m(g, grid, model="exact", mode="round"))
@@ -215,22 +211,6 @@ def gimbal_report(rig: Rig) -> dict[str, Any]:
         },
         "gimbals": per,
     }
-
-
-def gimbal_from_spec(spec: Any) -> gm.Gimbal:
-    """Build the gimbal model from a rig's [[gimbal]] entry."""
-    return gm.Gimbal(
-        height_m=spec.height_m,
-        x_m=spec.x_m,
-        y_m=spec.y_m,
-        step_rad=spec.step_rad,
-        speed_rad_per_s=spec.speed_rad_per_s,
-        accel_rad_per_s2=spec.accel_rad_per_s2 if spec.accel_rad_per_s2 is not None else math.inf,
-        reach_x_min_m=spec.reach_x_m[0],
-        reach_x_max_m=spec.reach_x_m[1],
-        reach_y_min_m=spec.reach_y_m[0],
-        reach_y_max_m=spec.reach_y_m[1],
-    )
 
 
 def rig_report(rig: Rig) -> dict[str, Any]:

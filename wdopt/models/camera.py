@@ -122,25 +122,38 @@ def distort_normalized(cam: PinholeCamera, xy: ArrayLike) -> Array:
     return jnp.stack([xd, yd], axis=-1)
 
 
+def _distortion_jacobian(cam: PinholeCamera, x: Array, y: Array) -> tuple[Array, ...]:
+    """Return the entries (a, b, c, d) of d(xd, yd)/d(x, y) = [[a, b], [c, d]], analytic."""
+    r2 = x * x + y * y
+    radial = 1.0 + cam.k1 * r2 + cam.k2 * r2 * r2 + cam.k3 * r2 * r2 * r2
+    d_radial = cam.k1 + 2.0 * cam.k2 * r2 + 3.0 * cam.k3 * r2 * r2  # d radial / d r2
+    a = radial + 2.0 * x * x * d_radial + 2.0 * cam.p1 * y + 6.0 * cam.p2 * x
+    b = 2.0 * x * y * d_radial + 2.0 * cam.p1 * x + 2.0 * cam.p2 * y
+    c = 2.0 * x * y * d_radial + 2.0 * cam.p1 * x + 2.0 * cam.p2 * y
+    d = radial + 2.0 * y * y * d_radial + 6.0 * cam.p1 * y + 2.0 * cam.p2 * x
+    return jnp.asarray(a), jnp.asarray(b), jnp.asarray(c), jnp.asarray(d)
+
+
 def undistort_normalized(cam: PinholeCamera, xy_distorted: ArrayLike) -> Array:
     """Invert :func:`distort_normalized` by a fixed number of Newton steps (..., 2).
 
-    Newton on the 2x2 distortion Jacobian converges quadratically for the moderate distortion of
-    real lenses; a fixed step count keeps the function jit/vmap/grad-safe. Starting point: the
-    distorted coordinates themselves.
+    Newton on the analytic 2x2 distortion Jacobian converges quadratically for the moderate
+    distortion of real lenses; a fixed step count keeps the function jit/vmap/grad-safe. Starting
+    point: the distorted coordinates themselves. Without distortion the first step is exact.
     """
     target = jnp.asarray(xy_distorted)
-    flat = target.reshape(-1, 2)
+    tx, ty = target[..., 0], target[..., 1]
 
-    def solve_one(t: Array) -> Array:
-        def step(_: int, xy: Array) -> Array:
-            residual = distort_normalized(cam, xy) - t
-            jac = jax.jacfwd(lambda p: distort_normalized(cam, p))(xy)
-            return xy - jnp.linalg.solve(jac, residual)
+    def step(_: int, xy: tuple[Array, Array]) -> tuple[Array, Array]:
+        x, y = xy
+        d = distort_normalized(cam, jnp.stack([x, y], axis=-1))
+        rx, ry = d[..., 0] - tx, d[..., 1] - ty
+        a, b, c, e = _distortion_jacobian(cam, x, y)
+        det = a * e - b * c
+        return x - (e * rx - b * ry) / det, y - (a * ry - c * rx) / det
 
-        return jax.lax.fori_loop(0, _UNDISTORT_NEWTON_STEPS, step, t)
-
-    return jax.vmap(solve_one)(flat).reshape(target.shape)
+    x, y = jax.lax.fori_loop(0, _UNDISTORT_NEWTON_STEPS, step, (tx, ty))
+    return jnp.stack([x, y], axis=-1)
 
 
 def intrinsic_matrix(cam: PinholeCamera) -> Array:

@@ -190,3 +190,23 @@ def route_time_s(
     dwell = jnp.broadcast_to(jnp.asarray(dwell_s), (n_targets,))[jnp.asarray(order)]
     moves_s = jnp.where(is_move, move_time_s(cost, g.speed_rad_per_s, g.accel_rad_per_s2), 0.0)
     return jnp.sum(moves_s) + jnp.sum(jnp.where(is_visited, dwell, 0.0))
+
+
+def move_cost_matrix_rad(
+    g: Gimbal, targets_m: ArrayLike, *, model: Model = "exact", smoothing_rad: ArrayLike = 0.0
+) -> Array:
+    """Return the (N, N) matrix of move costs between every pair of targets, rad.
+
+    Entry (i, j) is the cost of the move from target i to target j: the larger servo angle change
+    (Xiong sec. 3.1.2). Symmetric with a zero diagonal; with the Chebyshev cost it obeys the
+    triangle inequality, so ordering solvers may treat it as a metric.
+    """
+    angles = angles_from_ground(g, jnp.asarray(targets_m), model=model)
+    delta = _abs(angles[:, None, :] - angles[None, :, :], smoothing_rad)
+    return move_cost_rad(delta, smoothing_rad=smoothing_rad)
+
+
+def move_time_matrix_s(g: Gimbal, targets_m: ArrayLike, *, model: Model = "exact") -> Array:
+    """Return the (N, N) matrix of move times, s, at the gimbal's speed and acceleration limit."""
+    cost = move_cost_matrix_rad(g, targets_m, model=model)
+    return move_time_s(cost, g.speed_rad_per_s, g.accel_rad_per_s2)

@@ -1,0 +1,1 @@
+"""Laser-rig planning: target ordering, gimbal allocation, whole-row static weeding."""
