@@ -185,6 +185,15 @@ SECTIONS: tuple[Section, ...] = (
         many=True,
     ),
     Section(
+        "vision",
+        (
+            Key("pipeline", kind="str", choices=("li2015", "xiong2017", "zhang2025")),
+            _opt("index", kind="str", choices=("mexg", "exg", "exgr")),
+            _opt("threshold", kind="str", choices=("auto", "otsu", "otsu-nonzero", "fixed")),
+            _opt("threshold_value"),
+        ),
+    ),
+    Section(
         "laser",
         (
             Key("dwell", TIME, gt=0.0, le=60.0),

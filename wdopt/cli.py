@@ -125,6 +125,92 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _draw_overlay(frame: Any, result: dict[str, Any]) -> Any:
+    import cv2
+
+    out = frame.copy()
+    for p in result.get("plants", []):
+        colour = (0, 200, 0) if p["class"] == "crop" else (0, 0, 255)
+        centre = (round(p["u_px"]), round(p["v_px"]))
+        cv2.circle(out, centre, 8, colour, 2)
+        cv2.putText(out, f"{p['x_m']:.3f},{p['y_m']:.3f}", (centre[0] + 10, centre[1]),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1)  # fmt: skip
+    cv2.putText(out, result["status"], (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2)
+    return out
+
+
+def _cmd_detect(args: argparse.Namespace) -> int:
+    import time
+    import warnings
+
+    import cv2
+    import numpy as np
+
+    from wdopt.vision.pipelines import build_pipeline
+
+    rig = rigs.load(args.rig)
+    if rig.camera is None:
+        raise CliError(f"{args.rig}: the rig has no [camera] section")
+    try:
+        pipe = build_pipeline(rig)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    stems = [Path(p).stem for p in args.images]
+    if (args.overlay or args.masks) and len(set(stems)) != len(stems):
+        raise CliError("--overlay/--masks name outputs after the images: two images share a name")
+    for folder in (args.overlay, args.masks):
+        if folder:
+            Path(folder).mkdir(parents=True, exist_ok=True)
+    results: list[dict[str, Any]] = []
+    failed = 0
+    for path, stem in zip(args.images, stems, strict=True):
+        frame = cv2.imread(path, cv2.IMREAD_COLOR) if Path(path).is_file() else None
+        if frame is None:
+            failed += 1
+            why = "not an image OpenCV can read" if Path(path).is_file() else "no such file"
+            results.append({"image": path, "status": "unreadable", "message": why, "plants": []})
+            continue
+        times = []
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                res = pipe.process(frame)
+                times.append(1e3 * (time.perf_counter() - t0))
+        entry = {"image": path, **res.to_json()}
+        messages = sorted({str(w.message) for w in caught})
+        if messages:
+            entry["warnings"] = messages
+        if args.repeat > 1:
+            entry["timing_ms"] = {"median": float(np.median(times)),
+                                  "p95": float(np.percentile(times, 95))}  # fmt: skip
+        if res.status == "bad_frame":
+            failed += 1
+        if args.masks and res.status != "bad_frame":
+            cv2.imwrite(str(Path(args.masks) / f"{stem}.png"), pipe.plant_mask(frame))
+        if args.overlay:
+            cv2.imwrite(str(Path(args.overlay) / f"{stem}.png"), _draw_overlay(frame, entry))
+        results.append(entry)
+    if args.json:
+        _print_json(results)
+    else:
+        for r in results:
+            line = f"{r['image']}: {r['status']}, {len(r['plants'])} plants"
+            if "lateral_offset_m" in r:
+                line += f", lateral offset {1e3 * r['lateral_offset_m']:.1f} mm"
+            if r.get("plant_spacing_m"):
+                line += ", spacing " + ", ".join(f"{1e3 * s:.0f}" for s in r["plant_spacing_m"])
+                line += " mm"
+            if "timing_ms" in r:
+                line += f", {r['timing_ms']['median']:.2f} ms median"
+            if r.get("message"):
+                line += f" ({r['message']})"
+            print(line)
+            for w in r.get("warnings", []):
+                print(f"  warning: {w}", file=sys.stderr)
+    return 1 if failed else 0
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -206,6 +292,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plan.add_argument("--json", action="store_true")
     plan.set_defaults(func=_cmd_plan)
+
+    det = sub.add_parser("detect", help="run the rig's vision pipeline on images")
+    det.add_argument("--rig", required=True, help="rig TOML file with [camera] and [vision]")
+    det.add_argument("images", nargs="+", metavar="IMAGE", help="images, processed in order")
+    det.add_argument("--json", action="store_true")
+    det.add_argument("--overlay", metavar="DIR", help="write images with the detections drawn")
+    det.add_argument("--masks", metavar="DIR", help="write plant masks (PNG, 255 = plant)")
+    det.add_argument(
+        "--repeat",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="time the pipeline N times per image (adds timing_ms)",
+    )
+    det.set_defaults(func=_cmd_detect)
 
     demo = sub.add_parser("demo", help="the main job: reports and figures of the built-in rigs")
     demo.add_argument("--out", default="out", help="output folder (default: out)")

@@ -94,6 +94,15 @@ class GimbalSpec(eqx.Module):
     servo: str | None = eqx.field(static=True, default=None)
 
 
+class Vision(eqx.Module):
+    """Which seed pipeline processes the rig's frames, and its colour index and threshold."""
+
+    pipeline: str = eqx.field(static=True, default="li2015")
+    index: str | None = eqx.field(static=True, default=None)
+    threshold: str | None = eqx.field(static=True, default=None)
+    threshold_value: float | None = eqx.field(static=True, default=None)
+
+
 class Laser(eqx.Module):
     """Laser treatment: dwell per target, seconds."""
 
@@ -120,6 +129,7 @@ class Rig(eqx.Module):
     gimbals: tuple[GimbalSpec, ...] = ()
     laser: Laser | None = None
     platform: Platform | None = None
+    vision: Vision | None = None
     name: str = eqx.field(static=True, default="")
     title: str = eqx.field(static=True, default="")
     paper: str = eqx.field(static=True, default="")
@@ -402,6 +412,7 @@ def _build(p: str, si: dict[str, Any]) -> Rig:
         gimbals=tuple(_gimbal(p, g, i) for i, g in enumerate(si.get("gimbal", []))),
         laser=Laser(**si["laser"]) if "laser" in si else None,
         platform=Platform(**si["platform"]) if "platform" in si else None,
+        vision=Vision(**si["vision"]) if "vision" in si else None,
         si_items=_freeze(si),
     )
 

@@ -1,0 +1,1 @@
+"""Vision pipelines of the three seed machines and the image operations they share."""

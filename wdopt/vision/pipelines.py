@@ -1,0 +1,59 @@
+"""Build a rig's vision pipeline from its [vision] section (data, not ``if rig == ...``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Protocol
+
+from wdopt.rigs import Rig
+from wdopt.vision.frame import FrameResult
+from wdopt.vision.li2015 import Li2015Options, Li2015Pipeline
+from wdopt.vision.xiong2017 import Xiong2017Options, Xiong2017Pipeline
+from wdopt.vision.zhang2025 import Zhang2025Options, Zhang2025Pipeline
+
+
+class Pipeline(Protocol):
+    """What the runtime and the CLI need of a pipeline."""
+
+    def process(self, frame_bgr: object) -> FrameResult: ...
+
+    def plant_mask(self, frame_bgr: Any) -> Any: ...
+
+
+_REGISTRY: dict[str, tuple[Any, Any]] = {
+    "li2015": (Li2015Pipeline, Li2015Options),
+    "xiong2017": (Xiong2017Pipeline, Xiong2017Options),
+    "zhang2025": (Zhang2025Pipeline, Zhang2025Options),
+}
+PIPELINES: tuple[str, ...] = tuple(_REGISTRY)
+
+
+def build_pipeline(rig: Rig, *, pipeline: str | None = None, **options: Any) -> Any:
+    """Return the pipeline the rig names (or ``pipeline``), with the rig's index and threshold.
+
+    Args:
+        rig: a loaded rig with [camera] (and [vision], else ``pipeline`` is required).
+        pipeline: override the rig's pipeline name.
+        options: further option fields of that pipeline's options dataclass.
+
+    Raises:
+        ValueError: no pipeline named, an unknown one, or an unknown option.
+    """
+    name = pipeline or (rig.vision.pipeline if rig.vision else None)
+    if name is None:
+        raise ValueError(f"{rig.source}: the rig has no [vision] section naming a pipeline")
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown vision pipeline {name!r}; choose one of {list(PIPELINES)}")
+    cls, opts_cls = _REGISTRY[name]
+    settings: dict[str, Any] = {}
+    if rig.vision is not None:
+        for key in ("index", "threshold", "threshold_value"):
+            value = getattr(rig.vision, key)
+            if value is not None:
+                settings[key] = value
+    settings.update(options)
+    known = {f.name for f in dataclasses.fields(opts_cls)}
+    unknown = sorted(set(settings) - known)
+    if unknown:
+        raise ValueError(f"{name}: unknown option(s) {unknown}; known: {sorted(known)}")
+    return cls.from_rig(rig, opts_cls(**settings))

@@ -1,0 +1,431 @@
+"""Xiong et al. 2017 (laser weeding robot) sec. 2.3.2: frame -> crop and weed centroids.
+
+Steps (Fig. 5), each on preallocated buffers with OpenCV kernels:
+
+1. Plant mask, Fig. 5(b). ``"hsv"``: the paper's colour training, a pixel is plant if its HSV lies
+   within +-tolerance (0.1, MATLAB [0, 1] scale, hue circular) of any trained sample
+   (:func:`train_hsv_from_points`: the paper's clicked points; :func:`train_hsv_from_mask`:
+   seeded draws from a reference mask). ``"index"``: the shared colour index and threshold
+   (``ops.plant_mask``; by default Li's M > 0, i.e. G > R and G > B), which needs no training.
+   Default ``"auto"``: HSV when the options carry a trained model, else the index.
+2. Median filter (``median_px``) and hole filling (MATLAB imfill), Fig. 5(c).
+3. Erode (c) until the weeds vanish, (d); dilate (d) by a bigger disc, (e); (f) = (e) AND (c), the
+   crops without small touching parts; (g) = (c) - (f), the weeds; drop objects below
+   ``min_area_m2`` (MATLAB bwareaopen), (h). Erosion radius: ``erosion_radius_m``, or automatic
+   (None): the smallest radius at which every isolated object of at most ``weed_max_area_m2``
+   vanishes (the paper erodes "until all of the weeds disappeared"; see ``Separator``).
+4. Solidity and compactness (P^2 / (4 pi A)) of every object, reported in ``Plant.extra``; with
+   ``isolated_by="shape"`` a plant that touches nothing is classed by a :class:`ShapeRule` on them
+   (the paper's third method, which it notes fails for touching plants) instead of by size.
+
+Departures: chamfer-distance morphology instead of disc kernels (same result within ~2 % of the
+radius, ~10x faster at r = 16 px); a perimeter convention that scores a disc ~1 (see
+``_xiong2017_shape``); an automatic erosion radius where the paper tuned it by eye.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal, NamedTuple
+
+import cv2
+import jax.numpy as jnp
+import numpy as np
+
+from wdopt.models import camera as cm
+from wdopt.vision import ops
+from wdopt.vision._xiong2017_colour import (
+    PAPER_SAMPLES,
+    PAPER_TOLERANCE,
+    HsvColourModel,
+    HsvMasker,
+    train_hsv_from_mask,
+    train_hsv_from_points,
+)
+from wdopt.vision._xiong2017_eval import SeparationScores, evaluate_carrotweed, score_separation
+from wdopt.vision._xiong2017_separate import Objects, Separator, find_objects
+from wdopt.vision._xiong2017_shape import (
+    ShapeRule,
+    contour_descriptors,
+    fit_shape_rule,
+    mask_descriptors,
+)
+from wdopt.vision.frame import (
+    FrameResult,
+    GroundMapper,
+    Plant,
+    PlantClass,
+    Status,
+    scaled_camera,
+)
+
+if TYPE_CHECKING:
+    from wdopt.rigs import Rig
+
+Segmentation = Literal["auto", "hsv", "index"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Xiong2017Options:
+    """Options of :class:`Xiong2017Pipeline`; lengths in metres, areas in m^2 (ground, at the image
+    centre's sampling distance: 1 mm/px on the Xiong rig).
+
+    Attributes:
+        segmentation: "hsv" (needs ``hsv``), "index" (``ops.plant_mask`` with ``index``,
+            ``threshold``, ``threshold_value``), or "auto" (default): "hsv" if ``hsv`` is set.
+        hsv: the trained colour model (:func:`train_hsv_from_points` / ``_from_mask``).
+        index, threshold, threshold_value: the colour index path; default Li's M > 0.
+        median_px: median filter side, pixels (it removes pixel noise, so it is not a ground
+            length); 3 = MATLAB medfilt2's default; 1 = off.
+        fill_holes: fill holes of the filtered mask (MATLAB imfill "holes"), as the paper.
+        erosion_radius_m: erosion disc radius; None (default) = automatic, see the module doc.
+        fallback_erosion_radius_m: the automatic radius when no isolated weed-sized object is
+            in view (8 mm: more than the 7.2 mm inscribed radius of a 15 mm three-lobed weed).
+        weed_max_area_m2: largest isolated object counted as a weed by the automatic radius
+            (1e-3 m^2: a 17.8 mm radius disc; the paper's tray crops are several times larger).
+        dilation_ratio: dilation radius / erosion radius (the paper: "a bigger value"); 1.5
+            restores 5-7 lobed crops of 40-60 mm eroded by up to 9 mm (they need 1.04-1.3). A
+            larger ratio takes more of a touching weed into the crop (synthetic fields: 36, 32,
+            30 of 48 touching weeds found at 1.2, 1.5, 1.75) but puts fewer weed centroids on
+            crops on the carrotweed photos (19 % at 1.5, 14 % at 2).
+        min_area_m2: smaller objects are dropped after the subtraction (bwareaopen); 4e-5 m^2
+            = 40 px, a 3.6 mm radius disc, below the smallest weed (8 mm) and above restoration
+            slivers.
+        isolated_by: "morphology" (default): classes from the erosion/dilation; "shape": a plant
+            touching nothing is classed by ``shape_rule`` on (solidity, compactness).
+        shape_rule: the rule for ``isolated_by="shape"``.
+        mapper_capacity: pixels per compiled GroundMapper call (more go in chunks).
+    """
+
+    segmentation: Segmentation = "auto"
+    hsv: HsvColourModel | None = None
+    index: ops.Index = "mexg"
+    threshold: ops.Threshold = "auto"
+    threshold_value: float = 0.0
+    median_px: int = 3
+    fill_holes: bool = True
+    erosion_radius_m: float | None = None
+    fallback_erosion_radius_m: float = 0.008
+    weed_max_area_m2: float = 1.0e-3
+    dilation_ratio: float = 1.5
+    min_area_m2: float = 4.0e-5
+    isolated_by: Literal["morphology", "shape"] = "morphology"
+    shape_rule: ShapeRule = field(default_factory=ShapeRule)
+    mapper_capacity: int = 128
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> ValueError:
+            return ValueError(f"Xiong2017Options: {name} {why}, got {getattr(self, name)!r}")
+
+        if self.segmentation not in ("auto", "hsv", "index"):
+            raise bad("segmentation", "must be 'auto', 'hsv' or 'index'")
+        if self.segmentation == "hsv" and self.hsv is None:
+            raise bad("hsv", "must be a trained HsvColourModel when segmentation='hsv'")
+        if self.index not in ops.INDICES:
+            raise bad("index", f"must be one of {list(ops.INDICES)}")
+        if self.threshold not in ops.THRESHOLDS:
+            raise bad("threshold", f"must be one of {list(ops.THRESHOLDS)}")
+        if self.median_px < 1 or self.median_px % 2 == 0:
+            raise bad("median_px", "must be an odd number of pixels >= 1")
+        if self.erosion_radius_m is not None and not self.erosion_radius_m > 0:
+            raise bad("erosion_radius_m", "must be > 0 m or None (automatic)")
+        for name in ("fallback_erosion_radius_m", "weed_max_area_m2"):
+            if not getattr(self, name) > 0:
+                raise bad(name, "must be > 0")
+        if not self.dilation_ratio >= 1.0:
+            raise bad("dilation_ratio", "must be >= 1 (the paper dilates by a bigger value)")
+        if not self.min_area_m2 >= 0:
+            raise bad("min_area_m2", "must be >= 0 m^2")
+        if self.isolated_by not in ("morphology", "shape"):
+            raise bad("isolated_by", "must be 'morphology' or 'shape'")
+        if self.mapper_capacity < 1:
+            raise bad("mapper_capacity", "must be >= 1")
+
+    @property
+    def uses_hsv(self) -> bool:
+        """Whether the plant mask comes from the HSV colour model."""
+        return self.segmentation == "hsv" or (self.segmentation == "auto" and self.hsv is not None)
+
+
+@dataclass(frozen=True)
+class XiongMasks:
+    """Masks of one frame (uint8, 255 = set; copies): plant (Fig. 5(c)), crop and weed (final
+    classes, objects below the minimum area dropped), and the radii used (px)."""
+
+    plant: np.ndarray
+    crop: np.ndarray
+    weed: np.ndarray
+    erosion_radius_px: float
+    dilation_radius_px: float
+
+
+class _Obj(NamedTuple):
+    """One object of a frame: centroid, pixel count, class, descriptors, one of its pixels."""
+
+    u: float
+    v: float
+    area: float
+    cls: PlantClass
+    solidity: float
+    compactness: float
+    x: int
+    y: int
+
+
+def _describe(objs: Objects, cls: PlantClass) -> list[_Obj]:
+    out: list[_Obj] = []
+    for (u, v), a, contour, (x, y) in zip(
+        objs.centroids_px, objs.areas_px, objs.contours, objs.anchors, strict=True
+    ):
+        s, c = contour_descriptors(contour, a)
+        out.append(_Obj(float(u), float(v), float(a), cls, s, c, int(x), int(y)))
+    return out
+
+
+def _sampling_distance_m(cam: cm.PinholeCamera) -> float:
+    centre = jnp.array([[np.asarray(cam.cx_px).item(), np.asarray(cam.cy_px).item()]])
+    gsd = np.asarray(cm.ground_sampling_distance(cam, centre))
+    return float(np.mean(gsd))
+
+
+class _Size:
+    """What the pipeline builds per frame size: camera, mapper, pixel sizes, buffers."""
+
+    def __init__(self, cam: cm.PinholeCamera, o: Xiong2017Options) -> None:
+        self.camera = cam
+        self.mapper = GroundMapper(cam, capacity=o.mapper_capacity)
+        self.metres_per_px = _sampling_distance_m(cam)
+        px, px2 = 1.0 / self.metres_per_px, 1.0 / self.metres_per_px**2
+        self.radius_px = None if o.erosion_radius_m is None else o.erosion_radius_m * px
+        self.fallback_px = o.fallback_erosion_radius_m * px
+        self.weed_max_px = o.weed_max_area_m2 * px2
+        self.min_area_px = o.min_area_m2 * px2
+        h, w = int(cam.image_height_px), int(cam.image_width_px)
+        self.separator = Separator(h, w)
+        self.raw = np.zeros((h, w), np.uint8)
+
+
+class Xiong2017Pipeline:
+    """Frame -> crops and weeds (Xiong 2017 Fig. 5), built once per rig camera.
+
+    Buffers, the GroundMapper and the pixel sizes are made for the camera's frame size at
+    construction; a frame of another size builds them once more for the camera scaled to it
+    (``scaled_camera`` warns), kept for later frames of that size.
+
+    Attributes:
+        faults: bad frames seen so far (the runtime's fault counter).
+    """
+
+    def __init__(self, camera: cm.PinholeCamera, options: Xiong2017Options | None = None) -> None:
+        self.options = options if options is not None else Xiong2017Options()
+        self._rig_camera = camera
+        self._isolated: dict[int, str] = {}  # plant label -> shape class, last frame
+        self._sizes: dict[tuple[int, int], _Size] = {}
+        self.faults = 0
+        self._hsv = (
+            HsvMasker(self.options.hsv) if self.options.uses_hsv and self.options.hsv else None
+        )
+        self._build(camera)
+
+    @classmethod
+    def from_rig(cls, rig: Rig, options: Xiong2017Options | None = None) -> Xiong2017Pipeline:
+        """Build the pipeline for a rig's camera.
+
+        Raises:
+            ValueError: the rig has no camera.
+        """
+        if rig.camera is None:
+            raise ValueError(f"xiong2017: rig {rig.name!r} has no [camera]")
+        return cls(rig.camera, options)
+
+    def _build(self, cam: cm.PinholeCamera) -> None:
+        shape = (int(cam.image_height_px), int(cam.image_width_px))
+        if shape not in self._sizes:
+            self._sizes[shape] = _Size(cam, self.options)
+        size = self._sizes[shape]
+        self.camera, self.mapper, self.metres_per_px = size.camera, size.mapper, size.metres_per_px
+        self._shape, self._sep, self._raw = shape, size.separator, size.raw
+        self._radius_px, self._fallback_px = size.radius_px, size.fallback_px
+        self._weed_max_px, self._min_area_px = size.weed_max_px, size.min_area_px
+
+    def _raw_mask(self, bgr: np.ndarray) -> np.ndarray:
+        o = self.options
+        if self._hsv is not None:
+            return self._hsv(bgr, out=self._raw)
+        return ops.plant_mask(
+            bgr, index=o.index, threshold=o.threshold, value=o.threshold_value, out=self._raw
+        )
+
+    def process(self, frame_bgr: object) -> FrameResult:
+        """Return the crops and weeds of one BGR uint8 frame; never raises on a bad frame."""
+        return self._run(frame_bgr, keep_masks=False)[0]
+
+    def plant_mask(self, frame_bgr: np.ndarray) -> np.ndarray:
+        """Return the cleaned plant mask (Fig. 5c: colour mask, median, holes filled), 255 = plant.
+
+        Raises ops.FrameError on a bad frame.
+        """
+        bgr = ops.check_frame(frame_bgr)
+        if bgr.shape[:2] != self._shape:
+            h, w = bgr.shape[:2]
+            self._build(self._sizes[(h, w)].camera if (h, w) in self._sizes
+                        else scaled_camera(self._rig_camera, w, h))  # fmt: skip
+        o = self.options
+        return self._sep.clean(self._raw_mask(bgr), median_px=o.median_px,
+                               fill_holes=o.fill_holes).copy()  # fmt: skip
+
+    def analyse(self, frame_bgr: object) -> tuple[FrameResult, XiongMasks | None]:
+        """Return :meth:`process`'s result and copies of the masks (None for a bad frame)."""
+        return self._run(frame_bgr, keep_masks=True)
+
+    def _run(self, frame_bgr: object, *, keep_masks: bool) -> tuple[FrameResult, XiongMasks | None]:
+        try:
+            bgr = ops.check_frame(frame_bgr)
+        except ops.FrameError as exc:
+            self.faults += 1
+            return FrameResult("bad_frame", message=str(exc)), None
+        if bgr.shape[:2] != self._shape:
+            h, w = bgr.shape[:2]
+            self._build(
+                self._sizes[(h, w)].camera
+                if (h, w) in self._sizes
+                else scaled_camera(self._rig_camera, w, h)
+            )
+        o, sep = self.options, self._sep
+        plant = sep.clean(self._raw_mask(bgr), median_px=o.median_px, fill_holes=o.fill_holes)
+        if not cv2.countNonZero(plant):
+            masks = (
+                XiongMasks(plant.copy(), plant.copy(), plant.copy(), 0.0, 0.0)
+                if keep_masks
+                else None
+            )
+            return FrameResult(
+                "no_plants",
+                outputs=_counts(0, 0, 0.0, 0.0, self.metres_per_px, auto=self._radius_px is None),
+                mask=plant.copy(),
+            ), masks
+
+        sep.labels = None
+        radius = self._radius_px
+        if radius is None:
+            found = sep.auto_radius(
+                min_area_px=self._min_area_px, weed_max_area_px=self._weed_max_px
+            )
+            radius = self._fallback_px if found is None else found
+        dilation = o.dilation_ratio * radius
+        sep.split(radius, dilation, have_dt=self._radius_px is None)
+        weeds = find_objects(sep.weed, self._min_area_px)
+        crops = find_objects(sep.crop, self._min_area_px)
+        objects = _describe(crops, "crop") + _describe(weeds, "weed")
+        if o.isolated_by == "shape":
+            objects = self._classify_isolated(objects)
+
+        plants: tuple[Plant, ...] = ()
+        if objects:
+            ground = self.mapper(np.array([[ob.u, ob.v] for ob in objects]))
+            plants = tuple(
+                Plant(
+                    ob.u,
+                    ob.v,
+                    float(g[0]),
+                    float(g[1]),
+                    ob.area,
+                    ob.cls,
+                    {"solidity": ob.solidity, "compactness": ob.compactness},
+                )
+                for ob, g in zip(objects, ground, strict=True)
+            )
+        n_crop = sum(p.cls == "crop" for p in plants)
+        outputs = _counts(
+            n_crop,
+            len(plants) - n_crop,
+            radius,
+            dilation,
+            self.metres_per_px,
+            auto=self._radius_px is None,
+        )
+        status: Status = "ok" if plants else "no_plants"
+        result = FrameResult(status, plants, outputs, mask=plant.copy())
+        masks = self._final_masks(radius, dilation) if keep_masks else None
+        return result, masks
+
+    def _classify_isolated(self, objects: list[_Obj]) -> list[_Obj]:
+        """Replace the pieces of every plant that touches nothing by the whole plant, classed by
+        the shape rule; pieces of touching plants (crop and weed parts) keep their classes.
+
+        A plant of (c) touches another when the separation left kept objects of both classes in
+        it; otherwise it is one object, whatever the erosion and dilation did to it.
+        """
+        sep = self._sep
+        if sep.labels is None:
+            sep.plant_components()
+        labels = sep.labels
+        assert labels is not None
+        parents: dict[int, set[str]] = {}
+        for ob in objects:
+            parents.setdefault(int(labels[ob.y, ob.x]), set()).add(ob.cls)
+        touching = {p for p, classes in parents.items() if len(classes) == 2}
+        kept = [ob for ob in objects if int(labels[ob.y, ob.x]) in touching]
+        whole = find_objects(sep.plant, self._min_area_px)
+        rule = self.options.shape_rule
+        self._isolated = {}
+        for (u, v), a, contour, (x, y) in zip(
+            whole.centroids_px, whole.areas_px, whole.contours, whole.anchors, strict=True
+        ):
+            parent = int(labels[y, x])
+            if parent in touching:
+                continue
+            s, c = contour_descriptors(contour, a)
+            cls: PlantClass = "weed" if bool(rule.is_weed(s, c)) else "crop"
+            self._isolated[parent] = cls
+            kept.append(_Obj(float(u), float(v), float(a), cls, s, c, int(x), int(y)))
+        return kept
+
+    def _final_masks(self, radius: float, dilation: float) -> XiongMasks:
+        sep = self._sep
+        crop = ops.remove_small(sep.crop, math.ceil(self._min_area_px))
+        weed = ops.remove_small(sep.weed, math.ceil(self._min_area_px))
+        if self.options.isolated_by == "shape" and sep.labels is not None:
+            # Isolated plants: all of their pixels take the shape rule's class.
+            cls = np.zeros(int(sep.labels.max()) + 1, np.uint8)
+            for parent, name in self._isolated.items():
+                cls[parent] = 1 if name == "weed" else 2
+            per_pixel = cls[sep.labels]
+            isolated = per_pixel > 0
+            crop[isolated] = 0
+            weed[isolated] = 0
+            crop[per_pixel == 2] = 255
+            weed[per_pixel == 1] = 255
+        return XiongMasks(sep.plant.copy(), crop, weed, radius, dilation)
+
+
+def _counts(
+    n_crop: int, n_weed: int, radius_px: float, dilation_px: float, m_per_px: float, *, auto: bool
+) -> dict[str, object]:
+    return {
+        "n_crops": n_crop,
+        "n_weeds": n_weed,
+        "erosion_radius_px": round(float(radius_px), 4),
+        "erosion_radius_m": float(radius_px) * m_per_px,
+        "dilation_radius_px": round(float(dilation_px), 4),
+        "erosion_auto": auto,
+    }
+
+
+__all__ = [
+    "PAPER_SAMPLES",
+    "PAPER_TOLERANCE",
+    "HsvColourModel",
+    "SeparationScores",
+    "ShapeRule",
+    "Xiong2017Options",
+    "Xiong2017Pipeline",
+    "XiongMasks",
+    "evaluate_carrotweed",
+    "fit_shape_rule",
+    "mask_descriptors",
+    "score_separation",
+    "train_hsv_from_mask",
+    "train_hsv_from_points",
+]
