@@ -110,7 +110,7 @@ def test_bad_arguments_exit_2(capsys):
 
 
 def test_demo_writes_reports_figures_and_summary(capsys, tmp_path):
-    code, out, _ = run(capsys, "demo", "--out", str(tmp_path / "out"))
+    code, out, _ = run(capsys, "demo", "--out", str(tmp_path / "out"), "--no-design")
     assert code == 0
     for name in ("li2015_intrarow", "xiong2017_laser", "zhang2025_corn"):
         folder = tmp_path / "out" / name
@@ -120,6 +120,21 @@ def test_demo_writes_reports_figures_and_summary(capsys, tmp_path):
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert "| xiong2017_laser | ground resolution max (x, y) |" in summary
     assert "wrote 10 files" in out
+
+
+def test_demo_solves_the_design_problems_with_both_solvers(capsys, tmp_path):
+    code, _, _ = run(capsys, "demo", "--out", str(tmp_path / "out"), "--rig", XIONG)
+    assert code == 0
+    folder = tmp_path / "out" / "xiong2017_laser" / "design"
+    data = json.loads((folder / "xiong2017_laser_gimbal_height.json").read_text())
+    assert data["status"] == "converged"
+    assert (folder / "xiong2017_laser_gimbal_height_history.png").exists()
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    row = next(line for line in summary.splitlines() if "| gimbal_height |" in line)
+    assert "converged" in row and "resolution" in row
+    # AL vs IPOPT column: "<rel optimum> / <rel objective> (converged)", both below 1e-4
+    rel_x, rel_f = (float(v) for v in row.split("|")[8].split("(")[0].split("/"))
+    assert rel_x < 1e-4 and rel_f < 1e-4
 
 
 def test_demo_validates_every_rig_before_writing(capsys, tmp_path):

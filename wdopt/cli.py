@@ -62,8 +62,67 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if not paths:
         raise CliError("no rig files found in rigs/; pass --rig PATH")
     loaded = [rigs.load(p) for p in paths]  # validate every rig before writing anything
-    demo.run(loaded, Path(args.out), echo=print)
+    demo.run(loaded, Path(args.out), echo=print, design=not args.no_design)
     return 0
+
+
+def _param_overrides(items: list[str] | None) -> dict[str, float]:
+    from wdopt.design.problems._builder import si_name
+
+    out: dict[str, float] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not sep or not key or value != value or value in (float("inf"), float("-inf")):
+            raise CliError(
+                f"--param expects NAME=NUMBER (e.g. forward_speed_m_per_s=0.3), got {item!r}"
+            )
+        si, factor = si_name(key)
+        out[si] = value * factor
+    return out
+
+
+def _cmd_optimise(args: argparse.Namespace) -> int:
+    from wdopt.design.optimise import optimise
+    from wdopt.design.problems import load_problem_file, problem_file_for
+    from wdopt.design.solve_report import format_report, jsonable, plots
+
+    rig = rigs.load(args.rig)
+    specs = load_problem_file(problem_file_for(args.rig))
+    if args.list:
+        for name, spec in specs.items():
+            paths = ", ".join(v.path for v in spec.variables)
+            extra = f"; enumerates {', '.join(spec.discrete)}" if spec.discrete else ""
+            print(f"{name:<16} {spec.title}\n{'':<16} builder {spec.builder}: {paths}{extra}")
+        return 0
+    if args.problem is None:
+        raise CliError(f"name a problem with --problem (one of: {', '.join(specs)}) or use --list")
+    if args.problem not in specs:
+        raise CliError(
+            f"{problem_file_for(args.rig)}: no problem {args.problem!r}; known: {', '.join(specs)}"
+        )
+    outcome = optimise(
+        rig, specs[args.problem], solver=args.solver, params=_param_overrides(args.param)
+    )
+    data = jsonable(outcome.report())
+    if args.json == "-":
+        _print_json(data)
+    else:
+        print(format_report(outcome.report()))
+        if outcome.candidates and len(outcome.candidates) > 1:
+            for cand in outcome.candidates:
+                value = cand["objective"]
+                print(f"  candidate {cand['choice']}: {cand['status']}, objective {value:.6g}")
+    if args.json and args.json != "-":
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
+    if args.plots:
+        for path in plots(outcome.compiled, outcome.solution, Path(args.plots)):
+            print(f"wrote {path}", file=sys.stderr if args.json == "-" else sys.stdout)
+    return 0 if outcome.solution.ok else 1
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -308,9 +367,30 @@ def build_parser() -> argparse.ArgumentParser:
     )
     det.set_defaults(func=_cmd_detect)
 
+    opt = sub.add_parser(
+        "optimise",
+        help="solve a rig's design problem (exit 1 if the solve did not converge)",
+    )
+    opt.add_argument("rig", help="rig TOML file; its problems are in <rig>.problems.toml")
+    opt.add_argument("--problem", help="problem name (see --list)")
+    opt.add_argument("--list", action="store_true", help="list the rig's design problems")
+    opt.add_argument("--solver", choices=["al", "ipopt"], default="al")
+    opt.add_argument("--json", metavar="OUT", help="write the report as JSON to OUT (- = stdout)")
+    opt.add_argument("--plots", metavar="DIR", help="write history and scan plots to DIR")
+    opt.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a problem parameter, unit suffix as in rig files (repeatable)",
+    )
+    opt.set_defaults(func=_cmd_optimise)
+
     demo = sub.add_parser("demo", help="the main job: reports and figures of the built-in rigs")
     demo.add_argument("--out", default="out", help="output folder (default: out)")
     demo.add_argument("--rig", action="append", help="rig file (repeatable; default: rigs/*.toml)")
+    demo.add_argument(
+        "--no-design", action="store_true", help="skip the design problems (rig reports only)"
+    )
     demo.set_defaults(func=_cmd_demo)
     return parser
 
@@ -320,12 +400,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _enable_x64()
+    from wdopt.design.problem import ProblemError
     from wdopt.design.report import ReportError
     from wdopt.plan.targets import TargetsError
 
     try:
         return int(args.func(args))
-    except (rigs.RigError, ReportError, CliError, TargetsError) as exc:
+    except (rigs.RigError, ReportError, CliError, TargetsError, ProblemError) as exc:
         print(f"wdopt: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -418,9 +418,13 @@ def _build(p: str, si: dict[str, Any]) -> Rig:
 
 
 def builtin_rig_paths() -> list[Path]:
-    """Return the rig files shipped in the repository's ``rigs/`` folder, sorted by name."""
+    """Return the rig files shipped in the repository's ``rigs/`` folder, sorted by name.
+
+    Design-problem files (``*.problems.toml``, :mod:`wdopt.design.problems`) sit beside them and
+    are not rigs.
+    """
     root = Path(__file__).resolve().parent.parent / "rigs"
-    return sorted(root.glob("*.toml"))
+    return sorted(p for p in root.glob("*.toml") if not p.name.endswith(".problems.toml"))
 
 
 def gimbal_model(spec: GimbalSpec) -> Gimbal:

@@ -559,3 +559,59 @@ def test_check_rotor_and_disc_messages():
     for disc, msg in bad_discs:
         with pytest.raises(ValueError, match=re.escape(msg)):
             bl.check_disc(disc)
+
+
+# --- Smooth sampled forms (design by gradient) ----------------------------------------------------
+
+ZHANG_ROTOR = bl.TineRotor(0.10, 2 * np.pi * 0.45 / 0.75, 0.45, 0.0, 1.05, 0.01, tine_count=3)
+
+
+def test_smooth_stem_clearance_is_conservative_and_close_to_the_exact_one():
+    stems = np.array([[0.25, 0.0], [0.20, 0.03], [0.31, -0.02], [0.25, 0.05]])
+    exact = np.asarray(bl.stem_clearance_m(ZHANG_ROTOR, stems, 0.018))
+    smooth = np.asarray(bl.stem_clearance_smooth_m(ZHANG_ROTOR, stems, 0.018, samples=2048))
+    # log-sum-exp <= min, plus the sampled minimum's error (arc 1 mm per sample: < 0.01 mm).
+    assert np.all(smooth <= exact + 1e-5)
+    # ... and it errs by a few softness (0.5 mm) times ln(samples near the closest approach).
+    assert np.all(exact - smooth < 3e-3)
+    sharper = np.asarray(
+        bl.stem_clearance_smooth_m(ZHANG_ROTOR, stems, 0.018, softness_m=5e-5, samples=8192)
+    )
+    assert np.all(np.abs(sharper - exact) < 5e-4)  # tends to the exact value
+
+
+def test_smooth_stem_clearance_gradient_is_smooth_where_the_exact_one_kinks():
+    def f(p, fn):
+        R, phase = p
+        rot = eqx.tree_at(lambda r: (r.radius_m, r.phase_rad), ZHANG_ROTOR, (R, phase))
+        return fn(rot, jnp.array([0.25, 0.0]), 0.018)
+
+    smooth = functools.partial(f, fn=lambda r, s, rad: bl.stem_clearance_smooth_m(r, s, rad))
+    for phase in (0.9, 1.0472, 1.2):  # 1.0472 = 60 deg: the stem centred between two crossings
+        p = np.array([0.10, phase])
+        np.testing.assert_allclose(
+            jax.grad(smooth)(p), central_diff(smooth, p), rtol=1e-5, atol=1e-8
+        )
+
+
+def test_smooth_swept_band_tends_to_the_exact_form_and_has_fd_gradients():
+    args = (0.0, 0.25, 0.12, 0.018)
+    exact = float(bl.swept_band_fraction(ZHANG_ROTOR, *args, sharpness_m=1e-4, grid=(32, 16)))
+    smooth = float(bl.swept_band_fraction_smooth(ZHANG_ROTOR, *args, sharpness_m=1e-4,
+                                                 softness_m=1e-5, samples=4096))  # fmt: skip
+    # Same grid (~490 nodes in the band); the sampled minimum is exact to < 1e-5 m here, so only
+    # nodes within ~1e-4 m of a strip edge may differ: two at most.
+    assert abs(smooth - exact) <= 2.0 / 490
+    soft = float(bl.swept_band_fraction_smooth(ZHANG_ROTOR, *args))
+    # Design defaults (2 mm edges, 0.5 mm softness): strips about 1 mm wider each side than 10 mm.
+    assert exact < soft < 1.35 * exact
+
+    def f(p):
+        R, phase, v = p
+        rot = eqx.tree_at(
+            lambda r: (r.radius_m, r.phase_rad, r.forward_speed_m_per_s), ZHANG_ROTOR, (R, phase, v)
+        )
+        return bl.swept_band_fraction_smooth(rot, *args)
+
+    p = np.array([0.10, 1.0472, 0.45])
+    np.testing.assert_allclose(jax.grad(f)(p), central_diff(f, p), rtol=1e-5, atol=1e-8)

@@ -242,3 +242,19 @@ def test_row_interval_matches_brute_force_image_bounds():
         assert hi == pytest.approx(xs[inside].max(), abs=step)
     full = cm.is_row_fully_in_view(fp, jnp.array([-1.0, -0.5, 0.0, 0.5, 1.0]))
     assert full.tolist() == [False, True, True, True, False]
+
+
+def test_distortion_free_shortcut_equals_the_newton_loop():
+    # Concrete zero coefficients skip the Newton loop; traced zeros (jit over the camera) run it.
+    cam = cm.PinholeCamera(666.7, 666.7, 320.0, 239.0, 1.85, math.radians(20.8), x_m=0.15)
+    px = jnp.array([[0.0, 0.0], [639.5, 479.5], [100.0, 300.0]])
+    eager = cm.image_to_ground(cam, px)
+    traced = jax.jit(cm.image_to_ground)(cam, px)
+    np.testing.assert_allclose(eager, traced, rtol=1e-12, atol=1e-15)
+
+    def ground(c, t):
+        return cm.image_to_ground(eqx.tree_at(lambda k: k.tilt_rad, c, t), px)
+
+    g_eager = jax.jacfwd(lambda t: ground(cam, t))(0.36)
+    g_traced = jax.jit(jax.jacfwd(ground, 1))(cam, 0.36)
+    np.testing.assert_allclose(g_eager, g_traced, rtol=1e-10)

@@ -49,11 +49,57 @@ def _summary(reports: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def run(rigs: list[Rig], out: Path, *, echo: Callable[[str], object] = print) -> list[Path]:
-    """Write report.json, report.txt and a figure per rig, and summary.md; return the paths."""
+def _design(rig: Rig, folder: Path, echo: Callable[[str], object]) -> tuple[list[Path], list[str]]:
+    """Solve every problem of the rig's problem file with both solvers; write reports and plots.
+
+    Returns the written paths and summary-table lines (AL optimum, IPOPT agreement).
+    """
+    import numpy as np
+
+    from wdopt.design.optimise import optimise, write_outputs
+    from wdopt.design.problems import load_problem_file, problem_file_for
+    from wdopt.design.solve_report import format_report
+
+    path = problem_file_for(rig.source)
+    if not path.exists():
+        return [], []
+    written: list[Path] = []
+    lines: list[str] = []
+    for name, spec in load_problem_file(path).items():
+        ours = optimise(rig, spec, solver="al")
+        check = optimise(rig, spec, solver="ipopt", choice=ours.choice)
+        written += write_outputs(ours, folder)
+        r = ours.report()
+        echo(format_report(r))
+        x, y = ours.solution.x_si, check.solution.x_si
+        scale = np.maximum(np.abs(x), 0.01 * (ours.compiled.upper - ours.compiled.lower))
+        rel_x = float(np.max(np.abs(x - y) / scale))
+        f1, f2 = ours.solution.objective, check.solution.objective
+        rel_f = abs(f1 - f2) / max(abs(f1), 1e-12)
+        optimum = ", ".join(f"{k} = {v:.5g}" for k, v in r["optimum"].items())
+        choice = ", ".join(f"{k} = {v}" for k, v in ours.choice.items()) or "-"
+        active = ", ".join(k for k, v in r["constraints"].items() if v["active"]) or "none"
+        lines.append(
+            f"| {rig.name} | {name} | {ours.solution.status} | {optimum} | {choice} | "
+            f"{f1:.6g} {r['objective_unit']} | {active} | {rel_x:.1e} / {rel_f:.1e} "
+            f"({check.solution.status}) | {1e3 * ours.solution.solve_time_s:.1f} ms |"
+        )
+    return written, lines
+
+
+def run(
+    rigs: list[Rig],
+    out: Path,
+    *,
+    echo: Callable[[str], object] = print,
+    design: bool = True,
+) -> list[Path]:
+    """Write report.json, report.txt and a figure per rig, the design problems' reports and
+    plots (``design``), and summary.md; return the paths."""
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     reports = []
+    design_lines: list[str] = []
     for rig in rigs:
         rep = rig_report(rig)
         reports.append(rep)
@@ -65,8 +111,28 @@ def run(rigs: list[Rig], out: Path, *, echo: Callable[[str], object] = print) ->
         written += [folder / "report.json", folder / "report.txt"]
         written.append(figures.save_rig_figure(rig, rep, folder / f"{rig.name}.png"))
         echo(f"== {rig.name}\n{text}\n")
+        if design:
+            paths, lines = _design(rig, folder / "design", echo)
+            written += paths
+            design_lines += lines
     summary = out / "summary.md"
-    summary.write_text(_summary(reports))
+    text = _summary(reports)
+    if design_lines:
+        text += "\n".join(
+            [
+                "## Design problems (rigs/*.problems.toml)",
+                "",
+                "Augmented Lagrangian on optimistix; IPOPT (CasADi) solves the same problem as a "
+                "cross-check: relative difference of the optimum / the objective.",
+                "",
+                "| rig | problem | status | optimum | discrete choice | objective | active "
+                "constraints | AL vs IPOPT | AL solve |",
+                "|---|---|---|---|---|---|---|---|---|",
+                *design_lines,
+                "",
+            ]
+        )
+    summary.write_text(text)
     written.append(summary)
     echo(f"wrote {len(written)} files under {out}/")
     return written

@@ -134,6 +134,14 @@ def _distortion_jacobian(cam: PinholeCamera, x: Array, y: Array) -> tuple[Array,
     return jnp.asarray(a), jnp.asarray(b), jnp.asarray(c), jnp.asarray(d)
 
 
+def _is_distortion_free(cam: PinholeCamera) -> bool:
+    # True only for concrete zero coefficients (Python or numpy numbers, not tracers): the
+    # Newton loop is then the identity and skipping it saves compile time (several seconds for
+    # design problems that differentiate through back-projection twice).
+    coeffs = (cam.k1, cam.k2, cam.p1, cam.p2, cam.k3)
+    return all(isinstance(k, int | float | np.number) and k == 0.0 for k in coeffs)
+
+
 def undistort_normalized(cam: PinholeCamera, xy_distorted: ArrayLike) -> Array:
     """Invert :func:`distort_normalized` by a fixed number of Newton steps (..., 2).
 
@@ -142,6 +150,8 @@ def undistort_normalized(cam: PinholeCamera, xy_distorted: ArrayLike) -> Array:
     point: the distorted coordinates themselves. Without distortion the first step is exact.
     """
     target = jnp.asarray(xy_distorted)
+    if _is_distortion_free(cam):
+        return target
     tx, ty = target[..., 0], target[..., 1]
 
     def step(_: int, xy: tuple[Array, Array]) -> tuple[Array, Array]:
