@@ -134,25 +134,34 @@ def desync_damage(design: dict[str, float], plants: int) -> list[dict[str, Any]]
 
 
 def figure(rows: list[dict[str, Any]], damage: list[dict[str, Any]], path: Path) -> None:
-    fig = Figure(figsize=(11, 4), layout="constrained")
-    a1, a2 = fig.subplots(1, 2)
+    fig = Figure(figsize=(14, 4), layout="constrained")
+    a1, a2, a3 = fig.subplots(1, 3)
     for n in sorted({r["tine_count"] for r in rows}):
         mine = [r for r in rows if r["tine_count"] == n]
         ok = [r for r in mine if r["status"] == "converged"]
-        a1.plot([r["speed_m_per_s"] for r in mine], [r["synchronous_spin_rpm"] for r in mine],
-                "--", lw=0.8, label=f"N={n} synchronous spin")  # fmt: skip
-        a1.plot([r["speed_m_per_s"] for r in ok], [r["speed_ratio"] * 30 for r in ok], "o-",
-                label=f"N={n} feasible: speed ratio x 30")  # fmt: skip
-    a1.axhspan(30, 40, color="tab:green", alpha=0.15, label="motor range 30-40 rpm")
-    a1.set(xlabel="forward speed (m/s)", ylabel="rpm  /  30 x speed ratio")
+        line = a1.plot(
+            [r["speed_m_per_s"] for r in mine],
+            [r["synchronous_spin_rpm"] for r in mine],
+            "o--",
+            label=f"{n} tines",
+        )
+        a2.plot([r["speed_m_per_s"] for r in ok], [r["speed_ratio"] for r in ok], "o-",
+                color=line[0].get_color(), label=f"{n} tines")  # fmt: skip
+    a1.axhspan(30, 40, color="tab:green", alpha=0.15, label="motor range 30-40 rpm (paper)")
+    a1.set(xlabel="forward speed (m/s)", ylabel="spin for one tine per plant (rpm)",
+           title="synchronous spin, 0.25 m plant spacing")  # fmt: skip
     a1.legend(fontsize=7)
-    v = [d["speed_m_per_s"] for d in damage]
-    a2.bar(np.array(v) - 0.008, [100 * d["stems_within_10mm_fraction"] for d in damage], 0.016,
-           label="model: stems within 10 mm of a tine (%)")  # fmt: skip
-    a2.bar(np.array(v) + 0.008, [d["paper_injury_rate_percent"] for d in damage], 0.016,
-           label="paper Table 2: seedling injury (%)")  # fmt: skip
-    a2.set(xlabel="forward speed (m/s)", ylabel="%", title="3 tines, 0.45 m/s design, motor limits")
+    a2.set(xlabel="forward speed (m/s)", ylabel="optimal speed ratio v / (omega R)",
+           title="feasible designs only", xlim=a1.get_xlim())  # fmt: skip
     a2.legend(fontsize=7)
+    v = np.array([d["speed_m_per_s"] for d in damage])
+    a3.bar(v - 0.008, [100 * d["stems_touched_fraction"] for d in damage], 0.016,
+           label="model: stems a tine touches (%)")  # fmt: skip
+    a3.bar(v + 0.008, [d["paper_injury_rate_percent"] for d in damage], 0.016,
+           label="paper Table 2: seedling injury (%)")  # fmt: skip
+    a3.set(xlabel="forward speed (m/s)", ylabel="%",
+           title="3 tines, 0.45 m/s design, spin clipped to 30-40 rpm")  # fmt: skip
+    a3.legend(fontsize=7)
     fig.savefig(path, dpi=110)
 
 
@@ -161,9 +170,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the paper's speeds and 3 tines only")
     ap.add_argument("--out", default=str(HERE / "out"))
+    ap.add_argument("--replot", action="store_true", help="redraw the figure from results.json")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.replot:
+        saved = json.loads((out / "results.json").read_text())
+        figure(saved["best"], saved["desync"], out / "speed_study.png")
+        return
     t0 = time.perf_counter()
     speeds = list(PAPER_SPEEDS) if args.quick else [0.30, 0.35, 0.40, 0.45, 0.50, 0.55]
     counts = [3] if args.quick else [2, 3, 4]
