@@ -4,6 +4,7 @@ closed-form answers, and bad problems."""
 import math
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -116,6 +117,18 @@ def test_nan_model_is_reported_not_returned():
     )  # fmt: skip
     with pytest.raises(ProblemError, match="objective is not finite at the initial design"):
         compile_problem(pb)
+
+
+def test_nan_during_the_solve_is_a_status_of_both_solvers():
+    # Finite at the start (20.8 deg), undefined below 15 deg, and the free minimum is at 10 deg.
+    pb = Problem(
+        "nan2", "nan2", RIG, (Variable("camera.tilt_deg", 0.0, 40.0),),
+        objective=lambda r, p: (tilt(r, p) - 10 * DEG) ** 2 + jnp.log(tilt(r, p) - 15 * DEG),
+    )  # fmt: skip
+    c = compile_problem(pb)
+    for sol in (al.solve(c), solve_ipopt(c, max_iter=50)):
+        assert sol.status == "nonfinite" and not sol.ok
+        assert "NaN or inf" in sol.message
 
 
 @pytest.mark.parametrize(

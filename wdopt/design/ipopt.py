@@ -170,8 +170,12 @@ def solve_ipopt(
     rs = jnp.asarray(row_scale)
     jax.block_until_ready((fns.f(jnp.asarray(u0), p), fns.cons(jnp.asarray(u0), p)))  # compile
 
+    nonfinite = [0]  # evaluations where the model returned NaN or inf
+
     def fj(u: np.ndarray) -> np.ndarray:
-        return np.asarray(fns.f(jnp.asarray(u), p)) / f_scale
+        value = np.asarray(fns.f(jnp.asarray(u), p)) / f_scale
+        nonfinite[0] += int(not np.all(np.isfinite(value)))
+        return value
 
     def gf(u: np.ndarray) -> np.ndarray:
         return np.asarray(fns.grad_f(jnp.asarray(u), p)) / f_scale
@@ -209,6 +213,7 @@ def solve_ipopt(
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "print_time": False,
+        "show_eval_warnings": False,  # NaN evaluations are counted and reported instead
     }
     solver = casadi.nlpsol("wdopt_ipopt", "ipopt", nlp, opts)
     lbg = np.concatenate([np.full(ng, -np.inf), np.zeros(nh)])
@@ -259,6 +264,9 @@ def solve_ipopt(
             else "inner_failed"
         )
     )
+    if status != "converged" and nonfinite[0]:
+        status = "nonfinite"
+        message += f"; the model returned NaN or inf at {nonfinite[0]} evaluated points"
     xj = jnp.asarray(x)
     return Solution(
         x_si=x,
