@@ -184,6 +184,8 @@ def plots(c: Compiled, sol: Solution, folder: Path, *, points: int = 41) -> list
         axes = np.atleast_1d(fig.subplots(1, n))
         f_batch = jax.jit(jax.vmap(lambda xx: c.sign * c.f(xx, p)))
         g_batch = jax.jit(jax.vmap(lambda xx: c.g(xx, p)))
+        h_batch = jax.jit(jax.vmap(lambda xx: c.h(xx, p)))
+        rows = [(r, "-") for r in c.g_rows] + [(r, "--") for r in c.h_rows]
         for i, (ax, rv) in enumerate(zip(axes, c.resolved, strict=True)):
             grid = np.linspace(c.lower[i], c.upper[i], points)
             xs = np.repeat(sol.x_si[None, :], points, axis=0)
@@ -191,19 +193,24 @@ def plots(c: Compiled, sol: Solution, folder: Path, *, points: int = 41) -> list
             ax.plot(grid / rv.factor, np.asarray(f_batch(jnp.asarray(xs))), "k-", label="objective")
             ax.axvline(sol.x_si[i] / rv.factor, color="tab:red", ls="--", label="optimum")
             ax.set(xlabel=rv.variable.path, ylabel="objective")
-            if len(c.g_rows):
+            if rows:
                 tw = ax.twinx()
-                gv = np.asarray(g_batch(jnp.asarray(xs)))
-                for j, (ci, k) in enumerate(c.g_rows):
+                values = np.concatenate(
+                    [np.asarray(g_batch(jnp.asarray(xs))), np.asarray(h_batch(jnp.asarray(xs)))],
+                    axis=1,
+                )
+                for j, ((ci, k), style) in enumerate(rows):
+                    kind = "= 0" if style == "--" else "<= 0"
                     tw.plot(
                         grid / rv.factor,
-                        gv[:, j],
+                        values[:, j],
+                        style,
                         lw=0.8,
                         alpha=0.8,
-                        label=f"{c.problem.constraints[ci].name}[{k}]",
+                        label=f"{c.problem.constraints[ci].name}[{k}] {kind}",
                     )
                 tw.axhline(0.0, color="grey", lw=0.5)
-                tw.set_ylabel("g (<= 0 feasible)")
+                tw.set_ylabel("constraint g <= 0, h = 0 (SI)")
                 if i == 0:
                     tw.legend(fontsize=6, loc="upper right")
             if i == 0:
