@@ -57,8 +57,9 @@ class Builder:
         build: ``build(rig, variables, params, options) -> Problem``; params in SI.
         defaults: ``defaults(rig, options) -> {si_name: value}``: every parameter ``build`` reads
             and its default for that rig (the rig's own value where it has one).
-        options: every option ``build`` reads, with its default. ``discrete`` (candidates of the
-            discrete choices, for an enumeration) is accepted by every builder.
+        options: every option ``build`` reads (static settings: grid sizes, counts), with its
+            default. Discrete choices are not options: the problem file's ``[name.discrete]``
+            table enumerates rig fields or parameters (:mod:`wdopt.design.optimise`).
         summary: one line for listings.
     """
 
