@@ -47,6 +47,28 @@ FRACTION = Quantity("fraction", "fraction", (("fraction", 1.0), ("percent", 1e-2
 COUNT = Quantity("count", "", (("", 1.0),))
 
 
+QUANTITIES: tuple[Quantity, ...] = (
+    LENGTH, ANGLE, SPEED, SPIN, SPIN_RATE, TIME, DENSITY, PIXELS, POWER, VOLTAGE, FRACTION,
+)  # fmt: skip
+
+
+def si_name(key: str) -> tuple[str, float]:
+    """Return (SI name, factor SI per unit) of a key written with a unit suffix.
+
+    The longest matching suffix wins (``speed_mm_per_s`` is a speed, not a time in ``s``); a key
+    with no unit suffix is a count and is returned unchanged with factor 1.
+    """
+    best: tuple[int, str, float] | None = None
+    for q in QUANTITIES:
+        for suffix, factor in q.factors:
+            fits = key.endswith("_" + suffix) and len(key) > len(suffix) + 1
+            if fits and (best is None or len(suffix) > best[0]):
+                best = (len(suffix), key[: -len(suffix)] + q.si_suffix, factor)
+    if best is None:
+        return key, 1.0
+    return best[1], best[2]
+
+
 def si_to_unit(value: float, quantity: Quantity, suffix: str) -> float:
     """Convert an SI value to the unit named by ``suffix`` (for reports and error messages)."""
     return value / dict(quantity.factors)[suffix]

@@ -25,13 +25,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from wdopt._units import ANGLE, LENGTH, POWER, SPEED, SPIN, SPIN_RATE, TIME, Quantity
+from wdopt._units import si_name
 from wdopt.rigs import Rig
 
 ModelFn = Callable[[Rig, Mapping[str, jax.Array]], jax.Array]
 Sense = Literal["min", "max"]
 Kind = Literal["<=", ">=", "=="]
-_QUANTITIES: tuple[Quantity, ...] = (LENGTH, ANGLE, SPEED, SPIN, SPIN_RATE, TIME, POWER)
 
 
 class ProblemError(ValueError):
@@ -101,13 +100,10 @@ def _suffix_factor(attr: str, fields: set[str]) -> tuple[str, float]:
     """Return (SI field name, factor SI per unit) for an attribute written with a unit suffix."""
     if attr in fields:
         return attr, 1.0
-    for q in _QUANTITIES:
-        for suffix, factor in q.factors:
-            if attr.endswith("_" + suffix):
-                si = attr[: -len(suffix)] + q.si_suffix
-                if si in fields:
-                    return si, factor
-    raise KeyError(attr)
+    si, factor = si_name(attr)
+    if si not in fields:
+        raise KeyError(attr)
+    return si, factor
 
 
 def resolve_variable(rig: Rig, var: Variable) -> ResolvedVariable:

@@ -13,39 +13,12 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from wdopt._units import (
-    ANGLE,
-    DENSITY,
-    FRACTION,
-    LENGTH,
-    PIXELS,
-    POWER,
-    SPEED,
-    SPIN,
-    SPIN_RATE,
-    TIME,
-    VOLTAGE,
-    Quantity,
-)
+from wdopt._units import si_name as si_name
 from wdopt.design.problem import Problem, Variable
 from wdopt.rigs import Rig
 
 BuildFn = Callable[[Rig, tuple[Variable, ...], Mapping[str, float], Mapping[str, Any]], Problem]
 DefaultsFn = Callable[[Rig, Mapping[str, Any]], dict[str, float]]
-
-_QUANTITIES: tuple[Quantity, ...] = (
-    LENGTH,
-    ANGLE,
-    SPEED,
-    SPIN,
-    SPIN_RATE,
-    TIME,
-    DENSITY,
-    PIXELS,
-    POWER,
-    VOLTAGE,
-    FRACTION,
-)
 
 
 @dataclass(frozen=True)
@@ -68,23 +41,6 @@ class Builder:
     defaults: DefaultsFn
     options: Mapping[str, Any]
     summary: str = ""
-
-
-def si_name(key: str) -> tuple[str, float]:
-    """Return (SI name, factor SI per unit) of a key written with a unit suffix.
-
-    The longest matching suffix wins (``speed_mm_per_s`` is a speed, not a time in ``s``); a key
-    with no unit suffix is a count and is returned unchanged with factor 1.
-    """
-    best: tuple[int, str, float] | None = None
-    for q in _QUANTITIES:
-        for suffix, factor in q.factors:
-            fits = key.endswith("_" + suffix) and len(key) > len(suffix) + 1
-            if fits and (best is None or len(suffix) > best[0]):
-                best = (len(suffix), key[: -len(suffix)] + q.si_suffix, factor)
-    if best is None:
-        return key, 1.0
-    return best[1], best[2]
 
 
 def is_number(value: Any) -> bool:
