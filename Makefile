@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 OUT ?= out
 
-.PHONY: demo test lint pytest clean
+.PHONY: demo test test-fast lint pytest clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -22,8 +22,13 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
+# --durations shows the slowest tests in every run, so a test that grows slow is seen.
 pytest: $(STAMP)
-	$(VENV)/bin/pytest -n 2 -q
+	$(VENV)/bin/pytest -n 2 -q --durations=15
+
+# Everything but the study smoke runs (marked slow), for a quick loop while editing.
+test-fast: $(STAMP)
+	$(VENV)/bin/pytest -n 2 -q --durations=15 -m "not slow"
 
 test: lint pytest
 

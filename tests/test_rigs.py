@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from wdopt import rigs
+from wdopt.models import CutoutDisc
 
 RIGS = Path(__file__).resolve().parent.parent / "rigs"
 LI = RIGS / "li2015_intrarow.toml"
@@ -31,7 +32,7 @@ def test_li_rig_in_si():
     assert rig.travel.speed_m_per_s == pytest.approx(1.5 / 3.6)
     assert rig.travel.speed_max_m_per_s == pytest.approx(2.0 / 3.6)
     assert rig.field.rows == 3 and rig.field.row_spacing_m == 0.5
-    assert rig.blade is not None and rig.blade.kind == "cutout_disc"
+    assert isinstance(rig.blade, CutoutDisc)
     assert rig.blade.spin_rad_per_s == pytest.approx(40 * 2 * math.pi / 60)
     assert rig.control is not None and rig.control.processing_latency_s == pytest.approx(0.031)
 
@@ -43,7 +44,7 @@ def test_xiong_and_zhang_rigs_in_si():
     assert g.height_m == pytest.approx(0.32)
     assert g.step_rad == pytest.approx(math.radians(0.088))
     assert g.speed_rad_per_s == pytest.approx(math.radians(330))
-    assert g.reach_x_m == pytest.approx((-0.1, 0.1))
+    assert (g.reach_x_min_m, g.reach_x_max_m) == pytest.approx((-0.1, 0.1))
     assert x.laser is not None and x.laser.dwell_s == 0.64
     assert x.platform is not None and x.platform.step_m == pytest.approx(0.214)
     z = rigs.load(ZHANG)

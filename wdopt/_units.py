@@ -69,6 +69,14 @@ def si_name(key: str) -> tuple[str, float]:
     return best[1], best[2]
 
 
+def quantity_of_suffix(suffix: str) -> Quantity | None:
+    """Return the quantity whose file units include ``suffix`` ("mm" -> length), or None."""
+    for q in QUANTITIES:
+        if suffix in q.suffixes():
+            return q
+    return None
+
+
 def si_to_unit(value: float, quantity: Quantity, suffix: str) -> float:
     """Convert an SI value to the unit named by ``suffix`` (for reports and error messages)."""
     return value / dict(quantity.factors)[suffix]

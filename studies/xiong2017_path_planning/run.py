@@ -45,9 +45,8 @@ PAPER = {
 READINGS = [(a, d) for a in ("y", "x") for d in ("alternate", "same")]
 
 
-def centred_gimbal(spec: Any) -> Gimbal:
+def centred_gimbal(g: Gimbal) -> Gimbal:
     """The paper's single gimbal, centred over its 200 x 300 mm area (the frame's origin)."""
-    g = rigs.gimbal_model(spec)
     hx = 0.5 * (scalar(g.reach_x_max_m) - scalar(g.reach_x_min_m))
     hy = 0.5 * (scalar(g.reach_y_max_m) - scalar(g.reach_y_min_m))
     return Gimbal(
@@ -151,7 +150,7 @@ def frame_time_study(rig: rigs.Rig, n: int, k: int, seed: int, kicks: int) -> di
     assert rig.laser is not None
     out: dict[str, Any] = {}
     for speed_deg in (330.0, 33.0):
-        gimbals = [rigs.gimbal_model(s) for s in rig.gimbals]
+        gimbals = list(rig.gimbals)
         gimbals = [
             Gimbal(height_m=g.height_m, x_m=g.x_m, y_m=g.y_m, step_rad=g.step_rad,
                    speed_rad_per_s=math.radians(speed_deg), reach_x_min_m=g.reach_x_min_m,
@@ -190,7 +189,7 @@ def frame_time_study(rig: rigs.Rig, n: int, k: int, seed: int, kicks: int) -> di
 def tray_study(rig: rigs.Rig, k: int, seed: int) -> dict[str, Any]:
     """Whole tray: 1.2 m, 36 weeds, 214 mm steps; compare with the paper's 41.31 s."""
     assert rig.laser is not None and rig.platform is not None
-    gimbals = [rigs.gimbal_model(s) for s in rig.gimbals]
+    gimbals = list(rig.gimbals)
     names = [s.name or "" for s in rig.gimbals]
     length = rig.field.tray_length_m or 1.2
     weeds = rig.field.weeds_per_tray or 36

@@ -9,7 +9,8 @@ import pytest
 
 from wdopt import rigs
 from wdopt.design import al
-from wdopt.design.optimise import optimise, write_outputs
+from wdopt.design import optimise
+from wdopt.report import outcome_report, write_outcome
 from wdopt.design.problem import ProblemError, compile_problem
 from wdopt.design.problems import (
     ProblemFileError,
@@ -54,7 +55,7 @@ def test_al_and_ipopt_agree_on_every_seed_problem(rig_path, name, choice):
     # 1e-4 relative (issue 5); both solve to ~1e-9, so a mismatch means a different optimum.
     assert rel_diff(a, b) < 1e-4
     assert a.solution.objective == pytest.approx(b.solution.objective, rel=1e-4)
-    r = a.report()
+    r = outcome_report(a)
     assert r["gradient_check"]["objective_max_rel_error"] < 1e-5
     # Each active constraint has a non-negative multiplier (inequalities) and zero margin.
     for cinfo in r["constraints"].values():
@@ -74,7 +75,7 @@ def test_li_tilt_optimum_is_the_latency_limit_in_closed_form():
     need += p["lead_margin_m"]
     tilt = beta + math.atan((need - float(cam.x_m)) / float(cam.mount_height_m))
     assert out.solution.x_si[0] == pytest.approx(tilt, abs=1e-7)
-    r = out.report()
+    r = outcome_report(out)
     assert r["constraints"]["latency_lead"]["active"]
     assert not r["constraints"]["plants_in_view"]["active"]
     # The paper's 20.8 deg is feasible and less accurate: the optimum lies below it.
@@ -88,7 +89,7 @@ def test_li_tilt_optimum_is_the_latency_limit_in_closed_form():
 def test_xiong_height_sits_on_the_resolution_limit_and_its_sensitivity_matches_resolves():
     rig = rigs.load(XI)
     out = optimise(rig, spec(XI, "gimbal_height"))
-    r = out.report()
+    r = outcome_report(out)
     assert r["constraints"]["resolution"]["active"]
     assert r["constraints"]["resolution"]["multiplier"] > 0.0  # lower = longer routes
     assert out.choice["segment_size"] in {c["choice"]["segment_size"] for c in out.candidates}
@@ -126,7 +127,7 @@ def test_zhang_motor_range_makes_slow_travel_infeasible_for_three_tines_but_not_
     assert two.solution.status == "converged"
     spin = two.solution.x_si[1]
     assert spin == pytest.approx(2 * math.pi * 0.30 / (2 * 0.25), rel=1e-6)  # one tine per plant
-    r = two.report()
+    r = outcome_report(two)
     assert r["constraints"]["stem_clearance"]["margin"] > -1e-7
 
 
@@ -145,7 +146,7 @@ def test_al_reports_infeasible_for_the_motor_limited_case():
 def test_outputs_are_written(tmp_path):
     rig = rigs.load(XI)
     out = optimise(rig, spec(XI, "gimbal_height"), choice={"segment_size": 3})
-    paths = write_outputs(out, tmp_path)
+    paths = write_outcome(out, tmp_path)
     names = {p.name for p in paths}
     assert "xiong2017_laser_gimbal_height.json" in names
     assert "xiong2017_laser_gimbal_height_scan.png" in names

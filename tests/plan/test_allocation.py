@@ -13,7 +13,7 @@ from wdopt.plan.planner import Settings, reach_matrix, split_by_position
 from wdopt.plan.static_row import simulate_row
 
 RIG = rigs.load(Path(__file__).resolve().parents[2] / "rigs" / "xiong2017_laser.toml")
-GIMBALS = [rigs.gimbal_model(s) for s in RIG.gimbals]
+GIMBALS = list(RIG.gimbals)
 NAMES = ["left", "right"]
 DWELL = 0.64
 

@@ -6,6 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # study runs at smoke size
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

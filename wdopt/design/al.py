@@ -23,8 +23,9 @@ message is kept), 3 model not finite, 4 infeasible (the violation stopped fallin
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import jax
@@ -33,8 +34,8 @@ import numpy as np
 import optimistix as optx
 
 from wdopt.design.problem import Compiled
+from wdopt.design.solution import STATUS, Solution, bound_multipliers
 
-STATUS = ("converged", "max_iterations", "inner_failed", "nonfinite", "infeasible")
 
 
 @dataclass(frozen=True)
@@ -51,44 +52,6 @@ class ALSettings:
     inner_atol: float = 1e-13
     inner_max_steps: int = 400
     stall_outer: int = 4  # outer iterations with < 10 % less violation (rho growing) = infeasible
-
-
-@dataclass
-class Solution:
-    """Result of one solve, SI units (reports convert to the variables' units).
-
-    Attributes:
-        x_si: optimum (n,).
-        objective: objective value (the problem's sense, not negated).
-        g, h: inequality (as g <= 0) and equality residuals at the optimum.
-        mu, lam: their multipliers in the problem's units (d objective / d constraint).
-        bound_multipliers: (n,) multipliers of active bounds (0 where inactive).
-        status: one of STATUS; message: details (e.g. optimistix's).
-        outer_iterations, inner_steps: iteration counts.
-        history: per outer iteration objective, violation, rho, inner steps.
-        solve_time_s: wall time of the solve call (compiled), compile_time_s: first-call extra.
-    """
-
-    x_si: np.ndarray
-    objective: float
-    g: np.ndarray
-    h: np.ndarray
-    mu: np.ndarray
-    lam: np.ndarray
-    bound_multipliers: np.ndarray
-    status: str
-    message: str
-    outer_iterations: int
-    inner_steps: int
-    history: dict[str, np.ndarray]
-    solver: str = "al"
-    solve_time_s: float = float("nan")
-    compile_time_s: float = float("nan")
-    params: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "converged"
 
 
 def _x_of(z: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
@@ -270,33 +233,30 @@ def make_core(c: Compiled, settings: ALSettings) -> Any:
     return core
 
 
-def bound_multipliers(
-    c: Compiled,
-    x: np.ndarray,
-    p: Mapping[str, jax.Array],
-    mu: np.ndarray,
-    lam: np.ndarray,
-    *,
-    tol: float = 1e-7,
-) -> np.ndarray:
-    """Return the multipliers of the active bounds: minus the Lagrangian gradient there (SI)."""
-
-    def lagr(xx: jax.Array) -> jax.Array:
-        val = c.f(xx, p)
-        if len(mu):
-            val = val + jnp.dot(jnp.asarray(mu), c.g(xx, p))
-        if len(lam):
-            val = val + jnp.dot(jnp.asarray(lam), c.h(xx, p))
-        return val
-
-    grad = np.asarray(jax.grad(lagr)(jnp.asarray(x)))
-    u = (x - c.lower) / (c.upper - c.lower)
-    at_lower, at_upper = u <= tol, u >= 1.0 - tol
-    # At a lower bound the gradient points inwards (>= 0): multiplier = grad; at an upper, -grad.
-    return np.where(at_lower, grad, np.where(at_upper, -grad, 0.0))
+# Compiled solves, most recently used last; bounded so that a long study or a test session that
+# builds many problems does not keep every executable (and its problem) alive.
+_CORE_CACHE_SIZE = 32
+_CORES: OrderedDict[tuple[Any, ...], tuple[Compiled, Any]] = OrderedDict()
 
 
-_CORES: dict[int, tuple[Compiled, Any]] = {}
+def _compiled_core(c: Compiled, key: tuple[Any, ...], build: Any, *args: Any) -> tuple[Any, float]:
+    """Return the ahead-of-time compiled solve for (problem, key) and its compile time, s.
+
+    The compile time is that of ``jit(core).lower(*args).compile()`` (NaN when it came from the
+    cache). An entry is reused only for the very same compiled problem object.
+    """
+    full = (id(c), *key)
+    hit = _CORES.get(full)
+    if hit is not None and hit[0] is c:
+        _CORES.move_to_end(full)
+        return hit[1], float("nan")
+    t0 = time.perf_counter()
+    exe = jax.jit(build()).lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    _CORES[full] = (c, exe)
+    while len(_CORES) > _CORE_CACHE_SIZE:
+        _CORES.popitem(last=False)
+    return exe, compile_s
 
 
 def solve(
@@ -308,29 +268,20 @@ def solve(
 ) -> Solution:
     """Solve a compiled problem with the augmented Lagrangian; never raises on solver failure.
 
-    The compiled solve is cached per (problem, settings); the first call's compile time is
-    reported separately (``compile_time_s``).
+    The solve is compiled ahead of time once per (problem, settings) and kept in a bounded
+    cache; the compile time is reported apart from the solve time (``compile_time_s``, NaN when
+    the compiled solve was reused).
     """
     from wdopt.design.problem import initial_values_si
 
     settings = settings or ALSettings()
-    key = hash((id(c), settings))
-    fresh = key not in _CORES or _CORES[key][0] is not c
-    if fresh:
-        _CORES[key] = (c, jax.jit(make_core(c, settings)))
-    core = _CORES[key][1]
     p = c.params(**(params or {}))
     x0 = initial_values_si(c.problem.rig, c.resolved) if x0_si is None else np.asarray(x0_si)
+    x0j = jnp.asarray(x0, float)
+    core, compile_s = _compiled_core(c, (settings,), lambda: make_core(c, settings), x0j, p)
     t0 = time.perf_counter()
-    out = jax.block_until_ready(core(jnp.asarray(x0, float), p))
-    first = time.perf_counter() - t0
-    if fresh:
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(core(jnp.asarray(x0, float), p))
-        elapsed = time.perf_counter() - t0
-        compile_s = max(first - elapsed, 0.0)
-    else:
-        elapsed, compile_s = first, float("nan")
+    out = jax.block_until_ready(core(x0j, p))
+    elapsed = time.perf_counter() - t0
     return _solution(c, out, p, elapsed, compile_s)
 
 
@@ -411,11 +362,15 @@ def solve_batch(
         for k, v in base.items()
     }
     x0 = initial_values_si(c.problem.rig, c.resolved) if x0_si is None else np.asarray(x0_si)
-    key = hash((id(c), settings, "batch"))
-    if key not in _CORES or _CORES[key][0] is not c:
-        _CORES[key] = (c, jax.jit(jax.vmap(make_core(c, settings), in_axes=(None, 0))))
-    core = _CORES[key][1]
-    out = jax.block_until_ready(core(jnp.asarray(x0, float), batched))
+    x0j = jnp.asarray(x0, float)
+    core, _ = _compiled_core(
+        c,
+        (settings, "batch", next(iter(sizes))),
+        lambda: jax.vmap(make_core(c, settings), in_axes=(None, 0)),
+        x0j,
+        batched,
+    )
+    out = jax.block_until_ready(core(x0j, batched))
     return {
         "x": np.asarray(out["x"]),
         "objective": c.sign * np.asarray(out["f"]),

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from wdopt.design.al import Solution, bound_multipliers
+from wdopt.design.solution import Solution, bound_multipliers
 from wdopt.design.problem import Compiled, initial_values_si
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal
 
 import jax
@@ -22,10 +21,10 @@ import numpy as np
 
 from wdopt.design import al
 from wdopt.design.ipopt import solve_ipopt
+from wdopt._units import si_name
 from wdopt.design.problem import Compiled, compile_problem, initial_values_si
 from wdopt.design.problems import ProblemSpec, build_problem
-from wdopt.design.problems._builder import si_name
-from wdopt.design.solve_report import report
+from wdopt.design.solution import Solution
 from wdopt.rigs import Rig
 
 Solver = Literal["al", "ipopt"]
@@ -38,17 +37,9 @@ class Outcome:
 
     spec: ProblemSpec
     compiled: Compiled
-    solution: al.Solution
+    solution: Solution
     choice: dict[str, float]
     candidates: list[dict[str, Any]] = field(default_factory=list)
-
-    def report(self) -> dict[str, Any]:
-        """Return the JSON-ready report (``solve_report.report``) with the discrete choice."""
-        r = report(self.compiled, self.solution)
-        r["discrete"] = self.choice
-        r["candidates"] = self.candidates
-        r["rig_file"] = self.compiled.problem.rig.source
-        return r
 
 
 def _choices(spec: ProblemSpec) -> list[dict[str, float]]:
@@ -87,7 +78,7 @@ def start_point(c: Compiled, spec: ProblemSpec, params: Mapping[str, float]) -> 
 
 def _solve(
     c: Compiled, spec: ProblemSpec, solver: Solver, params: Mapping[str, float]
-) -> al.Solution:
+) -> Solution:
     x0 = start_point(c, spec, params)
     if solver == "al":
         return al.solve(c, x0_si=x0, params=params)
@@ -161,18 +152,3 @@ def _better(a: Outcome, b: Outcome) -> bool:
         return a.solution.ok
     sign = a.compiled.sign
     return sign * a.solution.objective < sign * b.solution.objective
-
-
-def write_outputs(outcome: Outcome, folder: Path) -> list[Path]:
-    """Write the report (JSON and text) and the plots of an outcome; return the paths."""
-    import json
-
-    from wdopt.design.solve_report import format_report, jsonable, plots
-
-    folder.mkdir(parents=True, exist_ok=True)
-    r = outcome.report()
-    name = f"{outcome.compiled.problem.rig.name}_{outcome.spec.name}"
-    paths = [folder / f"{name}.json", folder / f"{name}.txt"]
-    paths[0].write_text(json.dumps(jsonable(r), indent=2, allow_nan=False) + "\n")
-    paths[1].write_text(format_report(r) + "\n")
-    return paths + plots(outcome.compiled, outcome.solution, folder)

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from wdopt.design.al import Solution
+from wdopt.design.solution import Solution
 from wdopt.design.problem import Compiled
 
 

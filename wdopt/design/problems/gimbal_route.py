@@ -32,15 +32,15 @@ from wdopt.design.problems._builder import Builder
 from wdopt.models import gimbal as gm
 from wdopt.models import path_cost as pc
 from wdopt.plan.ordering import segmentation_order
-from wdopt.rigs import Rig, gimbal_model
+from wdopt.rigs import Rig
 
 
 def layouts_m(rig: Rig, index: int, targets: int, layouts: int, seed: int) -> np.ndarray:
     """Return (layouts, targets, 2) uniform target layouts over a gimbal's reach, machine frame."""
-    spec = rig.gimbals[index]
+    g = rig.gimbals[index]
     rng = np.random.default_rng(seed)
-    lo = np.array([spec.reach_x_m[0], spec.reach_y_m[0]], float)
-    hi = np.array([spec.reach_x_m[1], spec.reach_y_m[1]], float)
+    lo = np.array([g.reach_x_min_m, g.reach_y_min_m], float)
+    hi = np.array([g.reach_x_max_m, g.reach_y_max_m], float)
     return rng.uniform(lo, hi, size=(layouts, targets, 2))
 
 
@@ -58,7 +58,7 @@ def build(
     pts = jnp.asarray(layouts_m(rig, index, n, k, int(options["seed"])))
 
     def gimbal(r: Rig) -> gm.Gimbal:
-        return gimbal_model(r.gimbals[index])
+        return r.gimbals[index]
 
     def objective(r: Rig, p: Mapping[str, jax.Array]) -> jax.Array:
         g = gimbal(r)

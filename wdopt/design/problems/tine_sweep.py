@@ -47,21 +47,17 @@ import jax.numpy as jnp
 from wdopt.design.problem import Constraint, Problem, ProblemError, Variable
 from wdopt.design.problems._builder import Builder
 from wdopt.models import blade as bm
-from wdopt.rigs import Rig
+from wdopt.rigs import Rig, to_si_dict
 
 
 def rotor(rig: Rig, p: Mapping[str, jax.Array]) -> bm.TineRotor:
     """Return the rig's tine rotor at the problem's forward speed and phase."""
     b = rig.blade
-    assert b is not None and b.spin_rad_per_s is not None  # checked by defaults()
-    return bm.TineRotor(
-        radius_m=b.radius_m,
-        spin_rad_per_s=b.spin_rad_per_s,
+    assert isinstance(b, bm.TineRotor)  # checked by defaults()
+    return dataclasses.replace(
+        b,
         forward_speed_m_per_s=p["forward_speed_m_per_s"],
-        axis_lateral_m=b.axis_lateral_m,
         phase_rad=p["phase_pitch_fraction"] * 2.0 * jnp.pi / b.tine_count,
-        tine_width_m=0.0 if b.tine_width_m is None else b.tine_width_m,
-        tine_count=b.tine_count,
     )
 
 
@@ -119,10 +115,10 @@ def build(
 
 
 def _with_spin(rig: Rig, params: Mapping[str, float]) -> Rig:
-    """Start from the synchronous spin where the rig has no spin of its own."""
+    """Start from the synchronous spin (at the problem's speed) where the file gives no spin."""
     b = rig.blade
-    assert b is not None
-    if b.spin_rad_per_s is not None:
+    assert isinstance(b, bm.TineRotor)
+    if "spin_rad_per_s" in to_si_dict(rig)["blade"]:
         return rig
     spin = float(
         bm.spin_for_plant_spacing(
@@ -135,14 +131,14 @@ def _with_spin(rig: Rig, params: Mapping[str, float]) -> Rig:
 def speed_ratio(rig: Rig, p: Mapping[str, float]) -> float:
     """Return lambda = v / (omega R) of a rig (derived quantity for reports)."""
     b = rig.blade
-    assert b is not None and b.spin_rad_per_s is not None
+    assert b is not None
     return float(p["forward_speed_m_per_s"]) / (float(b.spin_rad_per_s) * float(b.radius_m))
 
 
 def defaults(rig: Rig, options: Mapping[str, Any]) -> dict[str, float]:
     """Return the parameters with the rig's field and travel values as defaults."""
     b, f = rig.blade, rig.field
-    if b is None or b.kind != "tines":
+    if not isinstance(b, bm.TineRotor):
         raise ProblemError(f"{rig.name}: the tine-sweep problem needs a [blade] of kind 'tines'")
     spacing = f.plant_spacing_m
     if spacing is None:

@@ -7,7 +7,7 @@ import equinox as eqx
 import pytest
 
 from wdopt import _display, rigs
-from wdopt.design import report
+from wdopt.report import rig as report
 
 RIGS = Path(__file__).resolve().parents[2] / "rigs"
 
@@ -43,11 +43,11 @@ def test_rows_and_plants_in_view_follow_the_geometry():
 
 def test_zhang_spin_is_one_tine_per_plant_within_the_motor_range():
     rig = rigs.load(RIGS / "zhang2025_corn.toml")
-    spin = report.nominal_spin_rad_per_s(rig)
+    spin = rigs.nominal_spin_rad_per_s(rig)
     assert spin == pytest.approx(2 * math.pi * 0.45 / (3 * 0.25), rel=1e-12)
     fast = eqx.tree_at(lambda r: r.travel.speed_m_per_s, rig, 0.55)
     # 0.55 m/s needs 44 rpm; the motor tops out at 40 rpm.
-    assert report.nominal_spin_rad_per_s(fast) == pytest.approx(40 * math.pi / 30)
+    assert rigs.nominal_spin_rad_per_s(fast) == pytest.approx(40 * math.pi / 30)
 
 
 def test_blade_report_clearances_are_at_the_best_phase():

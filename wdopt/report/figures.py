@@ -18,10 +18,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Wedge
 
 from wdopt._numeric import scalar
-from wdopt.design import report as rp
 from wdopt.models import blade as bl
 from wdopt.models import gimbal as gm
-from wdopt.rigs import Rig, gimbal_model
+from wdopt.report.rig import worked_row_positions_m
+from wdopt.rigs import Rig
 
 
 def _top_view(ax: Axes, title: str) -> None:
@@ -39,7 +39,7 @@ def camera_panel(ax: Axes, rig: Rig, rep: dict[str, Any]) -> None:
     fp = np.asarray(rep["footprint_m"])
     ax.add_patch(Polygon(fp[:, ::-1], closed=True, alpha=0.2, color="tab:blue", label="footprint"))
     ax.plot(*np.vstack([fp, fp[:1]])[:, ::-1].T, color="tab:blue")
-    rows = rp.worked_row_positions_m(rig)
+    rows = worked_row_positions_m(rig)
     spacing = rig.field.plant_spacing_m or rig.field.plant_spacing_max_m
     x0, x1 = min(0.0, fp[:, 0].min()) - 0.1, fp[:, 0].max() + 0.1
     for i, y in enumerate(rows):
@@ -61,7 +61,8 @@ def camera_panel(ax: Axes, rig: Rig, rep: dict[str, Any]) -> None:
 
 def blade_panel(ax: Axes, rig: Rig, rep: dict[str, Any]) -> None:
     """Draw the tool-tip paths (ground frame) past a crop stem placed as the report's best phase."""
-    tool = rp.tool_from_rig(rig)
+    tool = rig.blade
+    assert tool is not None
     r = scalar(tool.radius_m)
     d = scalar(tool.axis_lateral_m)
     v = scalar(tool.forward_speed_m_per_s)
@@ -114,13 +115,12 @@ def blade_panel(ax: Axes, rig: Rig, rep: dict[str, Any]) -> None:
 def gimbal_panel(fig: Figure, ax: Axes, rig: Rig) -> None:
     """Map the paper's ground resolution (eqn 1 cell, larger of the two axes) of every gimbal."""
     mesh = None
-    for spec in rig.gimbals:
-        g = gimbal_model(spec)
+    for g in rig.gimbals:
         res, grid = gm.resolution_map(g, nx=61, ny=61, model="separable", smooth=True)
         worst = 1e3 * np.asarray(res).max(axis=-1)
         xy = np.asarray(grid)
         mesh = ax.pcolormesh(xy[..., 1], xy[..., 0], worst, shading="auto", cmap="viridis")
-        ax.plot([spec.y_m], [spec.x_m], "w+", ms=8)
+        ax.plot([scalar(g.y_m)], [scalar(g.x_m)], "w+", ms=8)
     if mesh is not None:
         fig.colorbar(mesh, ax=ax, shrink=0.6, label="resolution, larger axis (mm)")
     _top_view(ax, "gimbal ground resolution (separable model)")

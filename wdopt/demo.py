@@ -8,30 +8,11 @@ from pathlib import Path
 from typing import Any
 
 from wdopt import _display
-from wdopt.design import figures
-from wdopt.design.report import rig_report
+from wdopt.report import ReportError, rig_report, save_rig_figure
+from wdopt.report.claims import claim_value
 from wdopt.rigs import Rig
 
-# What the papers state that the report recomputes: (rig, quantity, paper's statement, ours).
-PAPER_CLAIMS: tuple[tuple[str, str, str, Callable[[dict[str, Any]], str]], ...] = (
-    ("li2015_intrarow", "crop rows fully in view", "three rows (sec. 2.1)",
-     lambda r: str(r["camera"]["rows_in_view"])),
-    ("li2015_intrarow", "plants per row in view at 0.5 m spacing", "at least three (sec. 2.1)",
-     lambda r: ", ".join(str(n) for n in r["camera"]["plants_per_row_in_view"])),
-    ("xiong2017_laser", "ground resolution min (x, y)", "(0.49, 0.49) mm (sec. 2.4.1)",
-     lambda r: "({:.3f}, {:.3f}) mm".format(*(1e3 * v for v in r["gimbal"]["ground_resolution_m"]
-                                              ["min"]))),
-    ("xiong2017_laser", "ground resolution max (x, y)", "(0.54, 0.60) mm (sec. 2.4.1)",
-     lambda r: "({:.3f}, {:.3f}) mm".format(*(1e3 * v for v in r["gimbal"]["ground_resolution_m"]
-                                              ["max"]))),
-    ("zhang2025_corn", "tine speed for one tine per plant at 0.45 m/s",
-     "within 30-40 rpm (Table 1)",
-     lambda r: "{:.1f} rpm".format(r["blade"]["spin_rad_per_s"] * 60 / 6.283185307179586)),
-)  # fmt: skip
-
-
-def _summary(reports: list[dict[str, Any]]) -> str:
-    by_name = {r["rig"]: r for r in reports}
+def _summary(rigs: list[Rig], reports: list[dict[str, Any]]) -> str:
     lines = [
         "# wdopt design summary",
         "",
@@ -40,9 +21,13 @@ def _summary(reports: list[dict[str, Any]]) -> str:
         "| rig | quantity | paper | wdopt |",
         "|---|---|---|---|",
     ]
-    for name, what, paper, ours in PAPER_CLAIMS:
-        if name in by_name:
-            lines.append(f"| {name} | {what} | {paper} | {ours(by_name[name])} |")
+    for rig, rep in zip(rigs, reports, strict=True):
+        for claim in rig.claims:
+            try:
+                ours = claim_value(claim, rep)
+            except ReportError as exc:
+                ours = f"not computed: {exc}"
+            lines.append(f"| {rig.name} | {claim.quantity} | {claim.paper} | {ours} |")
     lines.append("")
     for r in reports:
         lines += [f"## {r['rig']}: {r['title']}", "", "```", _display.table(r), "```", ""]
@@ -56,9 +41,9 @@ def _design(rig: Rig, folder: Path, echo: Callable[[str], object]) -> tuple[list
     """
     import numpy as np
 
-    from wdopt.design.optimise import optimise, write_outputs
+    from wdopt.design import optimise
     from wdopt.design.problems import load_problem_file, problem_file_for
-    from wdopt.design.solve_report import format_report
+    from wdopt.report import format_report, outcome_report, write_outcome
 
     path = problem_file_for(rig.source)
     if not path.exists():
@@ -68,8 +53,8 @@ def _design(rig: Rig, folder: Path, echo: Callable[[str], object]) -> tuple[list
     for name, spec in load_problem_file(path).items():
         ours = optimise(rig, spec, solver="al")
         check = optimise(rig, spec, solver="ipopt", choice=ours.choice)
-        written += write_outputs(ours, folder)
-        r = ours.report()
+        written += write_outcome(ours, folder)
+        r = outcome_report(ours)
         echo(format_report(r))
         x, y = ours.solution.x_si, check.solution.x_si
         scale = np.maximum(np.abs(x), 0.01 * (ours.compiled.upper - ours.compiled.lower))
@@ -109,14 +94,14 @@ def run(
         text = _display.table(rep)
         (folder / "report.txt").write_text(text + "\n")
         written += [folder / "report.json", folder / "report.txt"]
-        written.append(figures.save_rig_figure(rig, rep, folder / f"{rig.name}.png"))
+        written.append(save_rig_figure(rig, rep, folder / f"{rig.name}.png"))
         echo(f"== {rig.name}\n{text}\n")
         if design:
             paths, lines = _design(rig, folder / "design", echo)
             written += paths
             design_lines += lines
     summary = out / "summary.md"
-    text = _summary(reports)
+    text = _summary(rigs, reports)
     if design_lines:
         text += "\n".join(
             [

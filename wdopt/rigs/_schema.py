@@ -1,6 +1,6 @@
 """The rig-file schema: every section, key, unit kind, range and default.
 
-The loader (:mod:`wdopt.rigs`) reads a TOML file against this table. A key is declared once by its
+The reader (:mod:`wdopt.rigs._read`) checks a TOML file against this table. A key is declared once by its
 stem and quantity; the file may write it in any unit the quantity accepts (``height_mm`` or
 ``height_m``), and code sees it under its SI name (``height_m``).
 """
@@ -187,7 +187,9 @@ SECTIONS: tuple[Section, ...] = (
     Section(
         "vision",
         (
-            Key("pipeline", kind="str", choices=("li2015", "xiong2017", "zhang2025")),
+            # The pipeline's name is checked against the registry of vision pipelines when one is
+            # built (wdopt.vision.build_pipeline): the schema names no method.
+            Key("pipeline", kind="str"),
             _opt("index", kind="str", choices=("mexg", "exg", "exgr")),
             _opt("threshold", kind="str", choices=("auto", "otsu", "otsu-nonzero", "fixed")),
             _opt("threshold_value"),
@@ -208,6 +210,22 @@ SECTIONS: tuple[Section, ...] = (
             _opt("speed_max", SPEED, gt=0.0),
         ),
     ),
+    Section(
+        # A number the machine's paper states that the rig report recomputes: the demo's summary
+        # puts ours beside the paper's. ``report`` is a dotted path into `wdopt rig report --json`
+        # (list items by index); ``unit`` a unit suffix the SI value is shown in; ``format`` a
+        # Python format string applied to the value (a list's items are its positional arguments).
+        "claim",
+        (
+            Key("quantity", kind="str"),
+            Key("paper", kind="str"),
+            Key("report", kind="str"),
+            _opt("unit", kind="str"),
+            _opt("format", kind="str", default="{}"),
+        ),
+        many=True,
+    ),
 )
 
 SECTIONS_BY_NAME = {s.name: s for s in SECTIONS}
+

@@ -18,7 +18,7 @@ from wdopt._numeric import scalar
 from wdopt.models import blade as bl
 from wdopt.models import camera as cm
 from wdopt.models import gimbal as gm
-from wdopt.rigs import Blade, Rig, gimbal_model
+from wdopt.rigs import Rig
 
 _GIMBAL_MAP_POINTS = 81
 
@@ -82,51 +82,6 @@ def camera_report(rig: Rig) -> dict[str, Any]:
     return out
 
 
-def nominal_spin_rad_per_s(rig: Rig) -> float:
-    """Return the rig's tool spin: as given, else one tine per nominal plant, within the motor's."""
-    b = rig.blade
-    assert b is not None
-    if b.spin_rad_per_s is not None:
-        return b.spin_rad_per_s
-    spacing = rig.field.plant_spacing_m
-    if spacing is None:
-        raise ReportError(
-            f"{rig.source}: [blade] gives no spin and [field] no plant_spacing to derive it from"
-        )
-    spin = float(bl.spin_for_plant_spacing(rig.travel.speed_m_per_s, spacing, b.tine_count))
-    lo = b.spin_min_rad_per_s if b.spin_min_rad_per_s is not None else 0.0
-    hi = b.spin_max_rad_per_s if b.spin_max_rad_per_s is not None else math.inf
-    return min(max(spin, lo), hi)
-
-
-def tool_from_rig(
-    rig: Rig, *, speed_m_per_s: float | None = None, spin_rad_per_s: float | None = None
-) -> bl.TineRotor | bl.CutoutDisc:
-    """Build the blade model of a rig at a forward speed and spin (defaults: the rig's nominal)."""
-    b: Blade | None = rig.blade
-    if b is None:
-        raise ReportError(f"{rig.source}: the rig has no [blade] section")
-    v = rig.travel.speed_m_per_s if speed_m_per_s is None else speed_m_per_s
-    w = nominal_spin_rad_per_s(rig) if spin_rad_per_s is None else spin_rad_per_s
-    if b.kind == "cutout_disc":
-        assert b.cutout_rad is not None
-        return bl.CutoutDisc(
-            radius_m=b.radius_m,
-            cutout_rad=b.cutout_rad,
-            spin_rad_per_s=w,
-            forward_speed_m_per_s=v,
-            axis_lateral_m=b.axis_lateral_m,
-        )
-    return bl.TineRotor(
-        radius_m=b.radius_m,
-        spin_rad_per_s=w,
-        forward_speed_m_per_s=v,
-        axis_lateral_m=b.axis_lateral_m,
-        tine_width_m=b.tine_width_m or 0.0,
-        tine_count=b.tine_count,
-    )
-
-
 _PHASES = 240
 
 
@@ -148,11 +103,11 @@ def blade_report(rig: Rig) -> dict[str, Any]:
     the crop; Zhang: the tines start when a seedling is centred), so clearances are given at the
     best phase, found on a grid of 240 phases (disc) or stem positions within one tine period.
     """
-    tool = tool_from_rig(rig)
-    b = rig.blade
-    assert b is not None
+    tool = rig.blade
+    if tool is None:
+        raise ReportError(f"{rig.source}: the rig has no [blade] section")
     out: dict[str, Any] = {
-        "kind": b.kind,
+        "kind": "cutout_disc" if isinstance(tool, bl.CutoutDisc) else "tines",
         "forward_speed_m_per_s": scalar(tool.forward_speed_m_per_s),
         "spin_rad_per_s": scalar(tool.spin_rad_per_s),
         "speed_ratio": float(bl.speed_ratio(tool)),
@@ -174,11 +129,11 @@ def blade_report(rig: Rig) -> dict[str, Any]:
         x_best, clearance = _best_tine_stem(tool, stem)
         out["best_stem_offset_m"] = float(x_best)
         out["stem_clearance_m"] = float(clearance)
-        if b.control_width_m is not None:
+        if tool.control_width_m is not None:
             x0 = float(x_best)
             out["swept_band_fraction"] = float(
                 bl.swept_band_fraction(
-                    tool, x0, x0 + out["advance_per_tine_m"], b.control_width_m / 2, stem
+                    tool, x0, x0 + out["advance_per_tine_m"], tool.control_width_m / 2, stem
                 )
             )
     return out
@@ -193,12 +148,11 @@ def gimbal_report(rig: Rig) -> dict[str, Any]:
     """
     per: list[dict[str, Any]] = []
     n = _GIMBAL_MAP_POINTS
-    for spec in rig.gimbals:
-        g = gimbal_model(spec)
+    for g in rig.gimbals:
         sep, grid = gm.resolution_map(g, nx=n, ny=n, model="separable")
         exact, _ = gm.resolution_map(g, nx=n, ny=n, model="exact", smooth=True)
         err = np.asarray(gm.pointing_error_m(g, grid, model="exact", mode="round"))
-        entry: dict[str, Any] = {"name": spec.name}
+        entry: dict[str, Any] = {"name": g.name}
         for key, res in (("ground_resolution_m", sep), ("ground_resolution_exact_m", exact)):
             r = np.asarray(res).reshape(-1, 2)
             entry[key] = {"min": r.min(axis=0).tolist(), "max": r.max(axis=0).tolist()}

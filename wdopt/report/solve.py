@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from matplotlib.figure import Figure
 
-from wdopt.design.al import Solution
+from wdopt.design.solution import Solution
 from wdopt.design.problem import Compiled
 
 
@@ -71,7 +71,7 @@ def report(c: Compiled, sol: Solution) -> dict[str, Any]:
     x = jnp.asarray(sol.x_si)
     rig = None
     if finite:
-        from wdopt.design.problem import apply_variables
+        from wdopt.design import apply_variables
 
         rig = apply_variables(c.problem.rig, c.resolved, x)
     constraints: dict[str, Any] = {}
@@ -131,6 +131,29 @@ def report(c: Compiled, sol: Solution) -> dict[str, Any]:
     if finite:
         out["gradient_check"] = gradient_check(c, sol.x_si, p)
     return out
+
+
+def outcome_report(outcome: Outcome) -> dict[str, Any]:
+    """Return the report of an optimisation outcome: :func:`report` with its discrete choice and
+    every candidate's outcome."""
+    r = report(outcome.compiled, outcome.solution)
+    r["discrete"] = outcome.choice
+    r["candidates"] = outcome.candidates
+    r["rig_file"] = outcome.compiled.problem.rig.source
+    return r
+
+
+def write_outcome(outcome: Outcome, folder: Path) -> list[Path]:
+    """Write the report (JSON and text) and the plots of an outcome; return the paths."""
+    import json
+
+    folder.mkdir(parents=True, exist_ok=True)
+    r = outcome_report(outcome)
+    name = f"{outcome.compiled.problem.rig.name}_{outcome.spec.name}"
+    paths = [folder / f"{name}.json", folder / f"{name}.txt"]
+    paths[0].write_text(json.dumps(jsonable(r), indent=2, allow_nan=False) + "\n")
+    paths[1].write_text(format_report(r) + "\n")
+    return paths + plots(outcome.compiled, outcome.solution, folder)
 
 
 def format_report(r: dict[str, Any]) -> str:
