@@ -46,6 +46,11 @@ shift error stays sub-pixel, see the tests); a plant found again unchanged keeps
 Mosaic coordinates grow by one frame step per frame (about -290 px per frame on the rig); call
 :meth:`Zhang2025Pipeline.reset` at the end of each row so that they stay small for the float32
 JAX mapper.
+
+Parts: the options (``_zhang2025_options``), capture trigger (``_zhang2025_trigger``), stitching
+(``_zhang2025_stitch``), mask and stems (``_zhang2025_stems``), eqs. (14)-(17) and the ground
+homography (``_zhang2025_geometry``), the plants held in the strip (``_zhang2025_tracker``); this
+module runs them per frame.
 """
 
 from __future__ import annotations
@@ -59,177 +64,31 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from wdopt._numeric import scalar
 from wdopt.models import camera as cm
 from wdopt.vision import ops
-from wdopt.vision._zhang2025_stems import (
-    MaskSettings,
-    PlantMasker,
-    StemFinder,
-    StemFinding,
-)
+from wdopt.vision._zhang2025_geometry import camera_coordinates as camera_coordinates
+from wdopt.vision._zhang2025_geometry import ground_homography
+from wdopt.vision._zhang2025_geometry import image_coordinates as image_coordinates
+from wdopt.vision._zhang2025_geometry import nadir_ground_from_pixels as nadir_ground_from_pixels
+from wdopt.vision._zhang2025_geometry import plant_distance_m as plant_distance_m
+from wdopt.vision._zhang2025_options import Zhang2025Options as Zhang2025Options
+from wdopt.vision._zhang2025_stems import MaskSettings, PlantMasker, StemFinder
 from wdopt.vision._zhang2025_stitch import (
     FeatureExtractor,
     Features,
-    MotionModel,
     Registrar,
     Registration,
     StitchSettings,
     Strip,
     apply_homography,
 )
+from wdopt.vision._zhang2025_tracker import PlantTracker
 from wdopt.vision._zhang2025_trigger import DistanceTrigger as DistanceTrigger
 from wdopt.vision._zhang2025_trigger import TriggerDecision as TriggerDecision
-from wdopt.vision.frame import FrameResult, GroundMapper, Plant, scaled_camera
+from wdopt.vision.frame import FrameResult, GroundMapper, scaled_camera
 
 Fallback = Literal["odometry", "nominal"]
-
-
-@dataclass(frozen=True)
-class Zhang2025Options:
-    """Options of :class:`Zhang2025Pipeline`; lengths in metres, converted with the camera's ground
-    sampling distance at the image centre.
-
-    Attributes:
-        overlap: the trigger's overlap fraction; with no odometry, a failed match is dead-reckoned
-            by the nominal step ``(1 - overlap) * footprint length``.
-        strip_length_m: mosaic length kept, from the newest frame's forward edge backwards. The
-            default keeps a plant from when it enters the view (0.84 m ahead of the tines on the
-            rig) until it has passed the tine axis.
-        lateral_margin_m: strip width beyond the frame on either side (sideways drift).
-        sift_scale: SIFT runs on the frame resized by this factor (1 = full resolution).
-        sift_features: most SIFT key points kept per frame (the strongest; 0 = all).
-        sift_contrast_threshold: SIFT's contrast threshold (OpenCV default 0.04; lower finds
-            more key points on low-contrast soil).
-        ratio: Lowe ratio, eq. (2) (paper: 0.75).
-        ransac_reproj_px: RANSAC inlier distance, full-resolution pixels.
-        min_matches, min_inliers: fewer ratio-test matches / RANSAC inliers is a failed match.
-        max_linear_deviation: largest |entry| of (linear part of the ground motion - identity):
-            rotation (rad) and scale change between consecutive frames.
-        max_perspective_per_m: largest perspective term of the ground motion, 1/m.
-        max_odometry_disagreement_m: a vision step further than this from the odometry step is
-            rejected (odometry fallback); None: never compare.
-        motion_model: how an accepted match moves the frame. "translation" (default): the
-            median ground shift of the RANSAC inliers of the paper's homography, which is the
-            whole motion of a machine on flat ground; "homography" (paper): the full RANSAC
-            homography. Chained over many frames, the homography's noisy linear part is applied
-            at ever longer lever arms and the error grows with the square of the frame count
-            (measured: 17 mm after 7 frames, 2 m; the translation chain stays within 1 mm).
-        index: colour index (paper: excess green, "exg").
-        threshold, threshold_value: binarisation (ops.threshold_value); default Otsu (ExG + Otsu
-            reached IoU 0.86 on the real carrotweed images).
-        index_floor: lowest threshold on the index (0..255 scale): soil has ExG ~ 0, so Otsu on
-            a plant-free window would otherwise split the soil noise.
-        morph_radius_m: disc radius of the opening/closing.
-        min_area_m2: area threshold (Fig. 6h).
-        weed_erosion_radius_m: regions that vanish under an erosion by a disc of this radius are
-            weeds (their leaves are narrower than 2 r).
-        max_plant_length_m: largest plant extent along the row; the detection window reaches this
-            far behind the newest frame so that plants cut by its back edge are seen whole.
-        merge_radius_m: a stem detected within this distance of a stored one is the same plant
-            (half the smallest plant spacing of the rig, 0.2 m, less the stem error).
-        reuse_stem_within_m: a whole region whose centroid lies this close to a stored stem's
-            centroid is that plant seen again unchanged: its stem is kept and the thinning
-            skipped (most plants sit in the overlap of two frames); 0 recomputes every time.
-    """
-
-    overlap: float = 0.4
-    strip_length_m: float = 1.0
-    lateral_margin_m: float = 0.05
-    sift_scale: float = 0.5
-    sift_features: int = 300
-    sift_contrast_threshold: float = 0.03
-    ratio: float = 0.75
-    ransac_reproj_px: float = 3.0
-    min_matches: int = 12
-    min_inliers: int = 10
-    max_linear_deviation: float = 0.05
-    max_perspective_per_m: float = 0.1
-    max_odometry_disagreement_m: float | None = 0.05
-    motion_model: MotionModel = "translation"
-    index: ops.Index = "exg"
-    threshold: ops.Threshold = "otsu"
-    threshold_value: float = 0.0
-    index_floor: float = 20.0
-    morph_radius_m: float = 0.002
-    min_area_m2: float = 2e-4
-    weed_erosion_radius_m: float = 0.010
-    max_plant_length_m: float = 0.25
-    merge_radius_m: float = 0.08
-    reuse_stem_within_m: float = 0.001
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.overlap < 1.0:
-            raise ValueError(f"overlap must be in [0, 1), got {self.overlap}")
-        if not 0.0 < self.sift_scale <= 1.0:
-            raise ValueError(f"sift_scale must be in (0, 1], got {self.sift_scale}")
-        if self.motion_model not in ("homography", "translation"):
-            raise ValueError(f"motion_model must be 'homography' or 'translation', "
-                             f"got {self.motion_model!r}")  # fmt: skip
-        for name in ("strip_length_m", "max_plant_length_m", "merge_radius_m", "ratio"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-
-
-def _f(x: Any) -> float:
-    """Return a camera parameter (a float or a 0-d array) as a float."""
-    return float(np.asarray(x))
-
-
-# --- Eqs. (14)-(17): pixels -> camera coordinates with the depth d --------------------------------
-
-
-def image_coordinates(
-    pixels: np.ndarray, *, fx_px: float, fy_px: float, cx_px: float, cy_px: float
-) -> np.ndarray:
-    """Return normalised image coordinates (n, 2), eq. (15): u = (x - C_x)/f_x, v = (y - C_y)/f_y.
-
-    The intrinsics are those of K, eq. (14).
-    """
-    p = np.asarray(pixels, float).reshape(-1, 2)
-    return np.stack([(p[:, 0] - cx_px) / fx_px, (p[:, 1] - cy_px) / fy_px], axis=-1)
-
-
-def camera_coordinates(image_xy: np.ndarray, depth_m: float) -> np.ndarray:
-    """Return camera-frame points (n, 3), eq. (16): X = u d, Y = v d, Z = d."""
-    uv = np.asarray(image_xy, float).reshape(-1, 2)
-    return np.concatenate([uv * depth_m, np.full((len(uv), 1), depth_m)], axis=-1)
-
-
-def plant_distance_m(p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
-    """Return the Euclidean distance between points (..., 2 or 3), eq. (17)."""
-    return np.sqrt(np.sum((np.asarray(p2, float) - np.asarray(p1, float)) ** 2, axis=-1))
-
-
-def nadir_ground_from_pixels(cam: cm.PinholeCamera, pixels: np.ndarray) -> np.ndarray:
-    """Return machine-frame ground (x, y) (n, 2) of pixels by eqs. (14)-(16), camera looking down.
-
-    With d = the mounting height, eq. (16) gives the camera-frame point on the ground; a camera
-    with zero tilt, roll and yaw has camera x = machine -y and camera y = machine -x, so
-    x = x_cam - Y and y = y_cam - X. This is :func:`wdopt.models.camera.image_to_ground` for that
-    camera without distortion (the test shows it); for a tilted camera the depth differs per pixel
-    and eqs. (14)-(16) no longer hold.
-    """
-    xy = image_coordinates(pixels, fx_px=_f(cam.fx_px), fy_px=_f(cam.fy_px),
-                           cx_px=_f(cam.cx_px), cy_px=_f(cam.cy_px))  # fmt: skip
-    xyz = camera_coordinates(xy, _f(cam.mount_height_m))
-    return np.stack([_f(cam.x_m) - xyz[:, 1], _f(cam.y_m) - xyz[:, 0]], axis=-1)
-
-
-# --- The pipeline --------------------------------------------------------------------------------
-
-
-@dataclass
-class _Stored:
-    """A stem held in the strip (field frame), refreshed whenever it is detected whole again."""
-
-    field_xy: np.ndarray  # (2,) m
-    mosaic_uv: np.ndarray  # (2,) px
-    centroid_uv: np.ndarray  # (2,) mosaic px
-    area_px: float
-    n_junctions: int
-    has_junction: bool
-    last_frame: int
-    times_seen: int = 1
 
 
 @dataclass
@@ -252,32 +111,7 @@ class _Setup:
     gsd_m: float
     undistort: tuple[np.ndarray, np.ndarray] | None
     undistorted: np.ndarray | None
-
-
-def _ground_homography(mapper: GroundMapper, w: int, h: int) -> np.ndarray:
-    """Return the 3x3 ground <- image homography of a distortion-free camera (normalised DLT)."""
-    us, vs = np.meshgrid(np.linspace(0, w - 1, 4), np.linspace(0, h - 1, 4))
-    px = np.stack([us.ravel(), vs.ravel()], axis=-1)
-    g = mapper(px)
-    ok = np.all(np.isfinite(g), axis=-1)
-    if ok.sum() < 4:
-        raise ValueError("camera sees less than 4 ground points: cannot stitch over the ground")
-    px, g = px[ok], g[ok]
-
-    def norm(p: np.ndarray) -> np.ndarray:
-        c, s = p.mean(axis=0), np.sqrt(2.0) / np.mean(np.linalg.norm(p - p.mean(axis=0), axis=1))
-        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1]])
-
-    ta, tb = norm(px), norm(g)
-    a = apply_homography(ta, px)
-    b = apply_homography(tb, g)
-    rows = []
-    for (x, y), (X, Y) in zip(a, b, strict=True):
-        rows.append([x, y, 1, 0, 0, 0, -X * x, -X * y, -X])
-        rows.append([0, 0, 0, x, y, 1, -Y * x, -Y * y, -Y])
-    hn = np.linalg.svd(np.asarray(rows))[2][-1].reshape(3, 3)
-    hmat = np.linalg.inv(tb) @ hn @ ta
-    return hmat / hmat[2, 2]
+    tracker: PlantTracker
 
 
 class Zhang2025Pipeline:
@@ -311,7 +145,7 @@ class Zhang2025Pipeline:
         o = self.options
         w, h = cam.image_width_px, cam.image_height_px
         undistort = None
-        dist = [_f(getattr(cam, k)) for k in ("k1", "k2", "p1", "p2", "k3")]
+        dist = [scalar(getattr(cam, k)) for k in ("k1", "k2", "p1", "p2", "k3")]
         if any(dist):
             # A homography relates two views of a plane only without lens distortion: undistort
             # every frame (same K) and put the mosaic in the distortion-free camera.
@@ -321,13 +155,13 @@ class Zhang2025Pipeline:
             cam = eqx.tree_at(lambda c: (c.k1, c.k2, c.p1, c.p2, c.k3), cam,
                               (0.0, 0.0, 0.0, 0.0, 0.0))  # fmt: skip
         mapper = GroundMapper(cam, capacity=64)
-        g = _ground_homography(mapper, w, h)
-        centre = np.array([[_f(cam.cx_px), _f(cam.cy_px)]])
+        g = ground_homography(mapper, w, h)
+        centre = np.array([[scalar(cam.cx_px), scalar(cam.cy_px)]])
         centre_ground = mapper(centre)[0]
         gsd = np.asarray(cm.ground_sampling_distance(cam, jnp.asarray(centre)))[0]
         gsd_m = float(np.mean(gsd))
         fp = cm.ground_footprint(cam)
-        x0, x1 = cm.footprint_row_interval(fp, _f(cam.y_m))
+        x0, x1 = cm.footprint_row_interval(fp, scalar(cam.y_m))
         length = float(x1 - x0)
         if not math.isfinite(length) or length <= 0.0:
             raise ValueError("the camera footprint does not cross its own lateral position")
@@ -349,14 +183,21 @@ class Zhang2025Pipeline:
             min_area_px=max(round(o.min_area_m2 / gsd_m**2), 1),
             erosion_radius_px=round(o.weed_erosion_radius_m / gsd_m),
         )  # fmt: skip
+        masker, finder = PlantMasker(mask), StemFinder(mask)
+        tracker = PlantTracker(
+            strip, masker, finder, mapper, centre_px=centre[0], centre_ground=centre_ground,
+            margin_px=margin, merge_radius_m=o.merge_radius_m,
+            reuse_px=o.reuse_stem_within_m / gsd_m,
+        )  # fmt: skip
         return _Setup(
             camera=cam, mapper=mapper, ground_from_image=g,
             extractor=FeatureExtractor(stitch, w, h), registrar=Registrar(stitch, g), strip=strip,
-            masker=PlantMasker(mask), finder=StemFinder(mask), centre_px=centre[0],
+            masker=masker, finder=finder, centre_px=centre[0],
             centre_ground=centre_ground, footprint_length_m=length,
             nominal_step_m=(1.0 - o.overlap) * length, margin_px=margin, gsd_m=gsd_m,
             undistort=undistort,
             undistorted=None if undistort is None else np.empty((h, w, 3), np.uint8),
+            tracker=tracker,
         )  # fmt: skip
 
     def trigger(self, *, metres_per_tick: float | None = None) -> DistanceTrigger:
@@ -367,10 +208,10 @@ class Zhang2025Pipeline:
     def reset(self) -> None:
         """Forget the strip and its plants (start of a new row)."""
         self._setup.strip.reset()
+        self._setup.tracker.reset()
         self._prev: Features | None = None
         self._prev_odometry: float | None = None
         self._mosaic_from_newest = np.eye(3)
-        self._plants: list[_Stored] = []
         self._frame_index = -1
 
     # -- introspection ------------------------------------------------------------------------
@@ -480,8 +321,9 @@ class Zhang2025Pipeline:
         self._mosaic_from_newest = mosaic_from_new
         su.strip.place(frame, mosaic_from_new)
 
-        findings, weeds, reused, window, mask, thr = self._detect(mosaic_from_new)
-        plants, spacing, travel_xy = self._update_plants(findings, mosaic_from_new)
+        det = su.tracker.detect(mosaic_from_new, self._frame_index)
+        plants, spacing, travel_xy = su.tracker.update(det.found, mosaic_from_new,
+                                                       self._frame_index)  # fmt: skip
         shift = apply_homography(prev_from_new, su.centre_px[None])[0] - su.centre_px
         g = su.ground_from_image
         step_xy = apply_homography(g @ prev_from_new, su.centre_px[None])[0] - su.centre_ground
@@ -497,14 +339,15 @@ class Zhang2025Pipeline:
             "travel_m": [float(travel_xy[0]), float(travel_xy[1])],
             "odometry_step_m": step_m,
             "frame_index": self._frame_index,
-            "weeds_dropped": weeds,
-            "stems_detected": len(findings),
-            "stems_reused": reused,
-            "threshold": thr,
-            "detect_window_mosaic_px": list(window),
+            "weeds_dropped": det.weeds,
+            "stems_detected": len(det.found),
+            "stems_reused": det.reused,
+            "threshold": det.threshold,
+            "detect_window_mosaic_px": list(det.window),
             "notes": notes,
         }
-        return FrameResult("ok" if plants else "no_plants", tuple(plants), outputs, mask=mask)
+        return FrameResult("ok" if plants else "no_plants", tuple(plants), outputs,
+                           mask=det.mask)  # fmt: skip
 
     def _odometry_step(self, odometry_m: float | None, notes: list[str]) -> float | None:
         if odometry_m is None:
@@ -520,124 +363,6 @@ class Zhang2025Pipeline:
             notes.append(f"odometry went back {-step:.4g} m: ignored")
             return None
         return step
-
-    def _detect(
-        self, mosaic_from_new: np.ndarray
-    ) -> tuple[list[tuple[StemFinding, np.ndarray, np.ndarray]], int, int, tuple[int, ...],
-               np.ndarray, float]:  # fmt: skip
-        """Find whole crop plants in the newest frame's part of the strip (plus a back margin)."""
-        su = self._setup
-        strip = su.strip
-        u0, v0, u1, v1 = strip.frame_bounds(mosaic_from_new)
-        bottom = min(v1 + su.margin_px, strip.written_bottom_v, strip.back_v)
-        r0, r1 = strip.rows_of(v0, bottom)
-        c0, c1 = strip.cols_of(u0, u1)
-        window = (strip.origin_u + c0, strip.origin_v + r0, strip.origin_u + c1,
-                  strip.origin_v + r1)  # fmt: skip
-        if r1 - r0 < 3 or c1 - c0 < 3:
-            return [], 0, 0, window, np.zeros((0, 0), np.uint8), math.nan
-        view = strip.canvas[r0:r1, c0:c1]
-        mask, thr = su.masker(view)
-        offset = np.array([window[0], window[1]], float)
-        known = np.array([p.centroid_uv for p in self._plants]).reshape(-1, 2) - offset
-        new_from_mosaic = np.linalg.inv(mosaic_from_new)
-        w = strip.frame_size[0]
-        wh, ww = r1 - r0, c1 - c0
-
-        def skip(
-            cu: float, cv: float, bbox: tuple[int, int, int, int], contour: np.ndarray
-        ) -> bool:
-            x, y, bw, bh = bbox
-            if y + bh >= wh or x <= 0 or x + bw >= ww:
-                return True  # cut by the window's back or side edge: seen whole in another window
-            in_new = apply_homography(new_from_mosaic, contour.reshape(-1, 2) + offset)
-            if in_new[:, 1].min() < 1.0 or in_new[:, 0].min() < 1.0 or in_new[:, 0].max() > w - 2:
-                return True  # cut by the newest frame's forward or side edge: not seen whole yet
-            # A region with a stored plant's centroid is that plant, unchanged (re-warped from a
-            # newer frame at most): keep its stem rather than thin it again.
-            if not len(known) or reuse_px <= 0.0:
-                return False
-            d = np.hypot(known[:, 0] - cu, known[:, 1] - cv)
-            i = int(np.argmin(d))
-            if d[i] > reuse_px:
-                return False
-            reused.add(i)
-            return True
-
-        reused: set[int] = set()
-        reuse_px = self.options.reuse_stem_within_m / su.gsd_m
-        findings, weeds, _ = su.finder(mask, skip)
-        for i in reused:
-            self._plants[i].last_frame = self._frame_index
-            self._plants[i].times_seen += 1
-        out = []
-        for f in findings:
-            stem = np.array([f.stem_u, f.stem_v]) + offset
-            centroid = np.array([f.centroid_u, f.centroid_v]) + offset
-            out.append((f, stem, centroid))
-        return out, weeds, len(reused), window, mask.copy(), thr
-
-    def _update_plants(
-        self,
-        findings: list[tuple[StemFinding, np.ndarray, np.ndarray]],
-        mosaic_from_new: np.ndarray,
-    ) -> tuple[list[Plant], list[float], np.ndarray]:
-        su = self._setup
-        o = self.options
-        new_from_mosaic = np.linalg.inv(mosaic_from_new)
-        centre_mosaic = apply_homography(mosaic_from_new, su.centre_px[None])
-        n = len(findings)
-        new_stems = np.array([st for _, st, _ in findings]).reshape(-1, 2)
-        old_stems = np.array([p.mosaic_uv for p in self._plants]).reshape(-1, 2)
-        in_new = apply_homography(new_from_mosaic, np.concatenate([new_stems, old_stems]))
-        # One mapper call per frame: mosaic pixels through the first frame's camera (field frame),
-        # newest-frame pixels through the same camera model (machine frame now).
-        mapped = su.mapper(np.concatenate([centre_mosaic, new_stems, in_new]))
-        travel_xy = mapped[0] - su.centre_ground
-        field_new, machine = mapped[1 : 1 + n], mapped[1 + n :]
-        machine_of = {id(p): machine[n + k] for k, p in enumerate(self._plants)}
-        for k, ((f, stem, centroid), fxy) in enumerate(zip(findings, field_new, strict=True)):
-            entry = _Stored(fxy, stem, centroid, f.area_px, f.n_junctions, f.has_junction,
-                            self._frame_index)  # fmt: skip
-            machine_of[id(entry)] = machine[k]
-            near = [(float(np.hypot(*(p.field_xy - fxy))), i) for i, p in enumerate(self._plants)]
-            near = [(d, i) for d, i in near if d <= o.merge_radius_m]
-            if near:
-                i = min(near)[1]
-                entry.times_seen = self._plants[i].times_seen + 1
-                self._plants[i] = entry
-            else:
-                self._plants.append(entry)
-        back = su.strip.back_v
-        self._plants = [p for p in self._plants if p.mosaic_uv[1] <= back]
-        if not self._plants:
-            return [], [], travel_xy
-        xy = np.array([machine_of[id(p)] for p in self._plants])
-        order = np.argsort(xy[:, 0], kind="stable")  # nearest the tines first
-        self._plants = [self._plants[i] for i in order]
-        xy = xy[order]
-        stems = np.array([p.mosaic_uv for p in self._plants])
-        cents = np.array([p.centroid_uv for p in self._plants])
-        k = len(stems)
-        px = apply_homography(new_from_mosaic, np.concatenate([stems, cents]))
-        plants = []
-        for i, p in enumerate(self._plants):
-            plants.append(Plant(
-                u_px=float(px[i, 0]), v_px=float(px[i, 1]), x_m=float(xy[i, 0]),
-                y_m=float(xy[i, 1]), area_px=p.area_px, cls="crop",
-                extra={
-                    "field_x_m": float(p.field_xy[0]), "field_y_m": float(p.field_xy[1]),
-                    "mosaic_u_px": float(p.mosaic_uv[0]), "mosaic_v_px": float(p.mosaic_uv[1]),
-                    "centroid_u_px": float(px[k + i, 0]), "centroid_v_px": float(px[k + i, 1]),
-                    "stem_from_junction": float(p.has_junction),
-                    "n_junctions": float(p.n_junctions),
-                    "frames_since_seen": float(self._frame_index - p.last_frame),
-                    "times_seen": float(p.times_seen),
-                },
-            ))  # fmt: skip
-        field_xy = np.array([p.field_xy for p in self._plants])
-        spacing = plant_distance_m(field_xy[:-1], field_xy[1:])  # eq. (17), Z equal on the ground
-        return plants, [float(d) for d in spacing], travel_xy
 
 
 __all__ = [
