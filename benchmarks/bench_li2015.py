@@ -20,10 +20,9 @@ import numpy as np
 
 from wdopt import rigs
 from wdopt.models import camera as cm
-from wdopt.vision import ops
+from wdopt.vision import GroundMapper, Li2015Options, Li2015Pipeline, ops, pixel_ground_grid
 from wdopt.vision import synthetic as syn
-from wdopt.vision.frame import GroundMapper
-from wdopt.vision.li2015 import Li2015Options, Li2015Pipeline, find_runs
+from wdopt.vision.li2015 import find_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "carrotweed" / "images"
@@ -35,7 +34,7 @@ class NumpyLi2015:
     def __init__(self, cam: cm.PinholeCamera, row_spacing_m: float, rows: int) -> None:
         self.row_y = ((rows - 1) / 2 - np.arange(rows)) * row_spacing_m
         self.hw = 0.3 * row_spacing_m
-        grid = syn.pixel_ground_grid(cam)
+        grid = pixel_ground_grid(cam)
         self.gx, self.gy = grid[..., 0], grid[..., 1]
         self.mapper = GroundMapper(cam, capacity=32)
         self.offset = 0.0
@@ -106,7 +105,7 @@ class NumpyLi2015:
 
 
 def synthetic_frames(cam: cm.PinholeCamera, n: int) -> list[np.ndarray]:
-    grid = syn.pixel_ground_grid(cam)
+    grid = pixel_ground_grid(cam)
     frames = []
     for seed in range(n):
         rng = np.random.default_rng(seed)

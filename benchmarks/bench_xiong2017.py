@@ -22,15 +22,16 @@ import numpy as np
 
 from wdopt import rigs
 from wdopt.models import camera as cm
-from wdopt.vision import ops
-from wdopt.vision import synthetic as syn
-from wdopt.vision.frame import GroundMapper
-from wdopt.vision.xiong2017 import (
+from wdopt.vision import (
+    GroundMapper,
     HsvColourModel,
     Xiong2017Options,
     Xiong2017Pipeline,
+    ops,
+    pixel_ground_grid,
     train_hsv_from_mask,
 )
+from wdopt.vision import synthetic as syn
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "carrotweed" / "images"
@@ -233,7 +234,7 @@ def _reach(p: syn.GroundPlant, phi: float) -> float:
 
 def synthetic_fields(cam: cm.PinholeCamera, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """n synthetic (frame, label image) pairs like the tests' fields."""
-    grid = syn.pixel_ground_grid(cam)
+    grid = pixel_ground_grid(cam)
     frames = []
     for seed in range(n):
         rng = np.random.default_rng(seed)

@@ -38,9 +38,8 @@ from scipy import ndimage
 
 from wdopt import rigs
 from wdopt.models import camera as cm
-from wdopt.vision import ops
+from wdopt.vision import Zhang2025Options, Zhang2025Pipeline, ops, pixel_ground_grid
 from wdopt.vision import synthetic as syn
-from wdopt.vision.zhang2025 import Zhang2025Options, Zhang2025Pipeline
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "carrotweed" / "images"
@@ -320,7 +319,7 @@ def synthetic_sequence(cam: cm.PinholeCamera, n: int) -> tuple[list[np.ndarray],
     for k, t in enumerate(travels):
         moved = eqx.tree_at(lambda c: c.x_m, cam, _f(cam.x_m) + float(t))
         img, _ = syn.render(moved, plants, seed=k, texture=25.0, texture_seed=11,
-                            ground=syn.pixel_ground_grid(moved))  # fmt: skip
+                            ground=pixel_ground_grid(moved))  # fmt: skip
         frames.append(img)
     return frames, [float(t) for t in travels]
 

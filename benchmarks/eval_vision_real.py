@@ -99,10 +99,13 @@ def gt_plants(item: dict[str, Any]) -> list[tuple[str, np.ndarray]]:
 
 def evaluate(data: Path) -> dict[str, Any]:
     from wdopt import rigs
-    from wdopt.vision import ops
-    from wdopt.vision.frame import scaled_camera
-    from wdopt.vision.pipelines import build_pipeline
-    from wdopt.vision.xiong2017 import Xiong2017Pipeline, score_separation
+    from wdopt.vision import (
+        Xiong2017Pipeline,
+        build_pipeline,
+        ops,
+        scaled_camera,
+        score_separation,
+    )
 
     rig_of = {n: rigs.load(ROOT / "rigs" / f"{f}.toml") for n, f in
               (("li2015", "li2015_intrarow"), ("xiong2017", "xiong2017_laser"),

@@ -205,7 +205,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
 
-    from wdopt.vision.pipelines import build_pipeline
+    from wdopt.vision import build_pipeline
 
     rig = rigs.load(args.rig)
     if rig.camera is None:

@@ -25,16 +25,9 @@ from hypothesis import strategies as st
 
 from wdopt import rigs
 from wdopt.models import camera as cm
-from wdopt.vision import ops
+from wdopt.vision import Li2015Options, Li2015Pipeline, ops, pixel_ground_grid
 from wdopt.vision import synthetic as syn
-from wdopt.vision.li2015 import (
-    Li2015Options,
-    Li2015Pipeline,
-    RegionGeometry,
-    find_runs,
-    match_template,
-    smooth,
-)
+from wdopt.vision.li2015 import RegionGeometry, find_runs, match_template, smooth
 
 RIG_PATH = Path(__file__).resolve().parents[2] / "rigs" / "li2015_intrarow.toml"
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -51,7 +44,7 @@ def rig() -> rigs.Rig:
 
 @pytest.fixture(scope="module")
 def grid(rig: rigs.Rig) -> np.ndarray:
-    return syn.pixel_ground_grid(rig.camera)
+    return pixel_ground_grid(rig.camera)
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +137,7 @@ def test_regions_of_a_distorted_rolled_camera_match_the_pixel_grid():
                            x_m=0.2, y_m=0.03)  # fmt: skip
     geo = RegionGeometry(cam, np.array(ROW_Y), 0.15, 0.005)
     reg = geo.regions(0.02)
-    gy = syn.pixel_ground_grid(cam)[..., 1]
+    gy = pixel_ground_grid(cam)[..., 1]
     for k, y in enumerate(ROW_Y):
         inside = (gy >= y + 0.02 - 0.15) & (gy <= y + 0.02 + 0.15)
         any_in = inside.any(axis=1)
@@ -176,7 +169,7 @@ def test_regions_need_image_lines_across_the_rows():
 
 def reference_histograms(mask, cam, offset, hw=0.15, taps=9):
     """Li sec. 2.2.3 in Li's line order (i = 0 at the bottom), loops over lines."""
-    g = syn.pixel_ground_grid(cam)
+    g = pixel_ground_grid(cam)
     h, w = mask.shape
     out = []
     for y in ROW_Y:

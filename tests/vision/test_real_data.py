@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from wdopt import rigs
-from wdopt.vision import ops
-from wdopt.vision.pipelines import build_pipeline
+from wdopt.vision import build_pipeline, ops
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"

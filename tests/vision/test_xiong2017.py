@@ -24,27 +24,25 @@ import pytest
 
 from wdopt import rigs
 from wdopt.models import camera as cm
-from wdopt.vision import ops
-from wdopt.vision import synthetic as syn
-from wdopt.vision._xiong2017_colour import HsvMasker, codes_to_unit, hsv_codes
-from wdopt.vision._xiong2017_separate import Separator, find_objects
-from wdopt.vision._xiong2017_shape import contour_descriptors, convex_pixel_count
-from wdopt.vision.xiong2017 import (
+from wdopt.vision import (
     HsvColourModel,
-    SeparationScores,
     ShapeRule,
     Xiong2017Options,
     Xiong2017Pipeline,
-    evaluate_carrotweed,
     fit_shape_rule,
-    mask_descriptors,
+    ops,
+    pixel_ground_grid,
     score_separation,
     train_hsv_from_mask,
     train_hsv_from_points,
 )
+from wdopt.vision import synthetic as syn
+from wdopt.vision._xiong2017_colour import HsvMasker, codes_to_unit, hsv_codes
+from wdopt.vision._xiong2017_separate import Separator, find_objects
+from wdopt.vision._xiong2017_shape import contour_descriptors, convex_pixel_count
+from wdopt.vision.xiong2017 import mask_descriptors
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = ROOT.parent / "shared" / "data"
 ISOLATED_TOL_M = 0.0005
 TOUCHING_TOL_M = 0.005
 CROP_TOL_M = 0.0035
@@ -60,7 +58,7 @@ def cam() -> cm.PinholeCamera:
 
 @pytest.fixture(scope="module")
 def grid(cam: cm.PinholeCamera) -> np.ndarray:
-    return syn.pixel_ground_grid(cam)
+    return pixel_ground_grid(cam)
 
 
 @pytest.fixture(scope="module")
@@ -716,30 +714,6 @@ def test_options_validate_with_the_field_and_value():
 # --- Evaluation against label images ----------------------------------------------------------
 
 
-def test_score_separation_counts():
-    lab = np.zeros((20, 20), np.uint8)
-    lab[2:6, 2:6] = 1  # weed, 16 px
-    lab[10:18, 10:18] = 2  # crop, 64 px
-    weed = np.zeros_like(lab)
-    crop = np.zeros_like(lab)
-    weed[2:6, 2:4] = 255  # 8 px right
-    weed[10:12, 10:18] = 255  # 16 px on the crop
-    crop[12:18, 10:18] = 255  # 48 px right
-    crop[0, 0] = 255  # 1 px on soil
-    s = score_separation(
-        lab, crop, weed, [(3, 3), (14, 11), (0, 19)], hit_radius_px=1, min_weed_area_px=4
-    )
-    assert (s.weed_tp, s.weed_pred, s.weed_true) == (8, 24, 16)
-    assert (s.crop_tp, s.crop_pred, s.crop_true) == (48, 49, 64)
-    assert (s.sep_weed_pred, s.sep_crop_pred) == (24, 48)
-    assert (s.targets, s.target_on_weed, s.target_on_crop) == (3, 1, 1)
-    assert (s.weed_objects, s.weed_objects_found) == (1, 1)
-    pooled = (s + s).summary()
-    assert pooled["weed_precision"] == pytest.approx(8 / 24)
-    assert pooled["crop_recall"] == pytest.approx(48 / 64)
-    assert math.isnan(SeparationScores().summary()["weed_precision"])
-
-
 def test_score_separation_on_a_synthetic_field(pipe, cam, grid):
     crops, weeds, touching = _field(2)
     plants = crops + weeds + touching
@@ -752,13 +726,3 @@ def test_score_separation_on_a_synthetic_field(pipe, cam, grid):
     assert s["target_precision"] == 1.0 and s["target_on_crop"] == 0.0
     assert s["crop_precision"] > 0.95 and s["crop_recall"] > 0.97
     assert s["weed_recall"] > 0.75 and s["weed_object_recall"] >= 8 / 9
-
-
-@pytest.mark.skipif(not (DATA / "carrotweed").is_dir(), reason="../shared/data is absent")
-def test_evaluate_carrotweed_runs_on_real_images(cam):
-    total, per = evaluate_carrotweed(DATA / "carrotweed", cam, names=["IMG_3438", "IMG_3452"])
-    assert set(per) == {"IMG_3438", "IMG_3452"}
-    s = total.summary()
-    assert all(math.isfinite(v) for v in s.values())
-    # Measured 0.85 / 0.85 on these two: a floor that catches a broken pipeline, not a target.
-    assert s["weed_precision"] > 0.6 and s["target_precision"] > 0.6

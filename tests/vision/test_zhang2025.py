@@ -30,14 +30,18 @@ from hypothesis import strategies as st
 
 from wdopt import rigs
 from wdopt.models import camera as cm
-from wdopt.vision import ops, synthetic
-from wdopt.vision._zhang2025_stems import NEIGHBOUR_KERNEL, junctions, thin
-from wdopt.vision._zhang2025_stitch import Features, ratio_matches, translation
-from wdopt.vision.frame import GroundMapper
-from wdopt.vision.zhang2025 import (
+from wdopt.vision import (
     DistanceTrigger,
+    GroundMapper,
     Zhang2025Options,
     Zhang2025Pipeline,
+    ops,
+    pixel_ground_grid,
+    synthetic,
+)
+from wdopt.vision._zhang2025_stems import NEIGHBOUR_KERNEL, junctions, thin
+from wdopt.vision._zhang2025_stitch import Features, ratio_matches, translation
+from wdopt.vision.zhang2025 import (
     camera_coordinates,
     image_coordinates,
     nadir_ground_from_pixels,
@@ -82,7 +86,7 @@ def corn_row() -> list[synthetic.GroundPlant]:
 
 def render_at(cam: cm.PinholeCamera, travel_m: float, plants, *, seed: int, texture: float = 25.0):
     moved = eqx.tree_at(lambda c: c.x_m, cam, float(np.asarray(cam.x_m)) + travel_m)
-    ground = synthetic.pixel_ground_grid(moved)
+    ground = pixel_ground_grid(moved)
     img, _ = synthetic.render(moved, plants, seed=seed, texture=texture, texture_seed=11,
                               ground=ground)  # fmt: skip
     return img

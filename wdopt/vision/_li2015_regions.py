@@ -2,7 +2,7 @@
 
 Li's eq. (2) gives the image abscissa of a ground line of constant lateral position for his
 distortion-free, roll-free camera. Here the same boundary lines come from the general camera model:
-the ground point under every pixel centre (:func:`wdopt.vision.synthetic.pixel_ground_grid`) is
+the ground point under every pixel centre (:func:`wdopt.vision.frame.pixel_ground_grid`) is
 computed once per camera, and a boundary line y = c crosses image line v where the pixels' ground
 y passes c. Along an image line the ground y falls monotonically to the right (image right is
 machine -y), so the crossing is found by counting, in a few pixels around an affine guess, the
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wdopt.models import camera as cm
-from wdopt.vision.synthetic import pixel_ground_grid
+from wdopt.vision.frame import pixel_ground_grid
 
 _CACHE_SIZE = 64  # region sets of 64 offsets (0.32 m of drift at 5 mm), ~0.33 MB each at 640x480
 

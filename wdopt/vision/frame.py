@@ -1,7 +1,8 @@
 """What every vision pipeline returns per frame, and the pixel -> ground mapping they share.
 
 Pipelines keep images in numpy/OpenCV; only the few plant pixels cross into JAX, through one
-ahead-of-time compiled call of the shared camera model per frame (:class:`GroundMapper`).
+ahead-of-time compiled call of the shared camera model per frame (:class:`GroundMapper`). A whole
+frame's ground points, computed once per camera, are :func:`pixel_ground_grid`.
 """
 
 from __future__ import annotations
@@ -139,3 +140,15 @@ class GroundMapper:
             mapped = np.asarray(self._compiled(self._params, buf))
             out[start : start + len(chunk)] = mapped[: len(chunk)]
         return out
+
+
+@jax.jit
+def _pixel_ground(cam: cm.PinholeCamera) -> jax.Array:
+    v, u = jnp.mgrid[0 : cam.image_height_px, 0 : cam.image_width_px]
+    px = jnp.stack([u, v], axis=-1).astype(float)
+    return cm.image_to_ground(cam, px)
+
+
+def pixel_ground_grid(cam: cm.PinholeCamera) -> np.ndarray:
+    """Return the ground point (H, W, 2) under every pixel centre (NaN above the horizon)."""
+    return np.asarray(_pixel_ground(jax.tree.map(lambda x: jnp.asarray(x, float), cam)))

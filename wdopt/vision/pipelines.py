@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-from wdopt.rigs import Rig
 from wdopt.vision.frame import FrameResult
 from wdopt.vision.li2015 import Li2015Options, Li2015Pipeline
 from wdopt.vision.xiong2017 import Xiong2017Options, Xiong2017Pipeline
 from wdopt.vision.zhang2025 import Zhang2025Options, Zhang2025Pipeline
+
+if TYPE_CHECKING:
+    from wdopt.rigs import Rig
 
 
 class Pipeline(Protocol):

@@ -9,11 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from wdopt.models import camera as cm
+from wdopt.vision.frame import pixel_ground_grid
 
 
 @dataclass(frozen=True)
@@ -26,18 +25,6 @@ class GroundPlant:
     lobes: int = 0
     cls: str = "crop"
     rotation_rad: float = 0.0
-
-
-@jax.jit
-def _pixel_ground(cam: cm.PinholeCamera) -> jax.Array:
-    v, u = jnp.mgrid[0 : cam.image_height_px, 0 : cam.image_width_px]
-    px = jnp.stack([u, v], axis=-1).astype(float)
-    return cm.image_to_ground(cam, px)
-
-
-def pixel_ground_grid(cam: cm.PinholeCamera) -> np.ndarray:
-    """Return the ground point (H, W, 2) under every pixel centre (NaN above the horizon)."""
-    return np.asarray(_pixel_ground(jax.tree.map(lambda x: jnp.asarray(x, float), cam)))
 
 
 def plant_masks(ground: np.ndarray, plants: list[GroundPlant]) -> np.ndarray:
@@ -97,7 +84,8 @@ def render(
         noise: per-pixel Gaussian noise (grey levels, each channel).
         texture: amplitude (grey levels) of the ground-fixed soil texture; 0 = none.
         texture_seed: seed of the ground texture (keep it fixed across frames of one field).
-        ground: a precomputed :func:`pixel_ground_grid` (reused across frames of one camera).
+        ground: a precomputed :func:`~wdopt.vision.frame.pixel_ground_grid` (reused across
+            frames of one camera).
     """
     g = pixel_ground_grid(cam) if ground is None else ground
     labels = plant_masks(g, plants)

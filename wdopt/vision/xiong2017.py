@@ -26,8 +26,8 @@ radius, ~10x faster at r = 16 px); a perimeter convention that scores a disc ~1 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal, NamedTuple
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
 
 import cv2
 import jax.numpy as jnp
@@ -35,22 +35,18 @@ import numpy as np
 
 from wdopt.models import camera as cm
 from wdopt.vision import ops
-from wdopt.vision._xiong2017_colour import (
-    PAPER_SAMPLES,
-    PAPER_TOLERANCE,
-    HsvColourModel,
-    HsvMasker,
-    train_hsv_from_mask,
-    train_hsv_from_points,
-)
-from wdopt.vision._xiong2017_eval import SeparationScores, evaluate_carrotweed, score_separation
+from wdopt.vision._xiong2017_colour import PAPER_SAMPLES as PAPER_SAMPLES
+from wdopt.vision._xiong2017_colour import PAPER_TOLERANCE as PAPER_TOLERANCE
+from wdopt.vision._xiong2017_colour import HsvColourModel as HsvColourModel
+from wdopt.vision._xiong2017_colour import HsvMasker
+from wdopt.vision._xiong2017_colour import train_hsv_from_mask as train_hsv_from_mask
+from wdopt.vision._xiong2017_colour import train_hsv_from_points as train_hsv_from_points
+from wdopt.vision._xiong2017_options import Xiong2017Options as Xiong2017Options
 from wdopt.vision._xiong2017_separate import Objects, Separator, find_objects
-from wdopt.vision._xiong2017_shape import (
-    ShapeRule,
-    contour_descriptors,
-    fit_shape_rule,
-    mask_descriptors,
-)
+from wdopt.vision._xiong2017_shape import ShapeRule as ShapeRule
+from wdopt.vision._xiong2017_shape import contour_descriptors
+from wdopt.vision._xiong2017_shape import fit_shape_rule as fit_shape_rule
+from wdopt.vision._xiong2017_shape import mask_descriptors as mask_descriptors
 from wdopt.vision.frame import (
     FrameResult,
     GroundMapper,
@@ -62,90 +58,6 @@ from wdopt.vision.frame import (
 
 if TYPE_CHECKING:
     from wdopt.rigs import Rig
-
-Segmentation = Literal["auto", "hsv", "index"]
-
-
-@dataclass(frozen=True, kw_only=True)
-class Xiong2017Options:
-    """Options of :class:`Xiong2017Pipeline`; lengths in metres, areas in m^2 (ground, at the image
-    centre's sampling distance: 1 mm/px on the Xiong rig).
-
-    Attributes:
-        segmentation: "hsv" (needs ``hsv``), "index" (``ops.plant_mask`` with ``index``,
-            ``threshold``, ``threshold_value``), or "auto" (default): "hsv" if ``hsv`` is set.
-        hsv: the trained colour model (:func:`train_hsv_from_points` / ``_from_mask``).
-        index, threshold, threshold_value: the colour index path; default Li's M > 0.
-        median_px: median filter side, pixels (it removes pixel noise, so it is not a ground
-            length); 3 = MATLAB medfilt2's default; 1 = off.
-        fill_holes: fill holes of the filtered mask (MATLAB imfill "holes"), as the paper.
-        erosion_radius_m: erosion disc radius; None (default) = automatic, see the module doc.
-        fallback_erosion_radius_m: the automatic radius when no isolated weed-sized object is
-            in view (8 mm: more than the 7.2 mm inscribed radius of a 15 mm three-lobed weed).
-        weed_max_area_m2: largest isolated object counted as a weed by the automatic radius
-            (1e-3 m^2: a 17.8 mm radius disc; the paper's tray crops are several times larger).
-        dilation_ratio: dilation radius / erosion radius (the paper: "a bigger value"); 1.5
-            restores 5-7 lobed crops of 40-60 mm eroded by up to 9 mm (they need 1.04-1.3). A
-            larger ratio takes more of a touching weed into the crop (synthetic fields: 36, 32,
-            30 of 48 touching weeds found at 1.2, 1.5, 1.75) but puts fewer weed centroids on
-            crops on the carrotweed photos (19 % at 1.5, 14 % at 2).
-        min_area_m2: smaller objects are dropped after the subtraction (bwareaopen); 4e-5 m^2
-            = 40 px, a 3.6 mm radius disc, below the smallest weed (8 mm) and above restoration
-            slivers.
-        isolated_by: "morphology" (default): classes from the erosion/dilation; "shape": a plant
-            touching nothing is classed by ``shape_rule`` on (solidity, compactness).
-        shape_rule: the rule for ``isolated_by="shape"``.
-        mapper_capacity: pixels per compiled GroundMapper call (more go in chunks).
-    """
-
-    segmentation: Segmentation = "auto"
-    hsv: HsvColourModel | None = None
-    index: ops.Index = "mexg"
-    threshold: ops.Threshold = "auto"
-    threshold_value: float = 0.0
-    median_px: int = 3
-    fill_holes: bool = True
-    erosion_radius_m: float | None = None
-    fallback_erosion_radius_m: float = 0.008
-    weed_max_area_m2: float = 1.0e-3
-    dilation_ratio: float = 1.5
-    min_area_m2: float = 4.0e-5
-    isolated_by: Literal["morphology", "shape"] = "morphology"
-    shape_rule: ShapeRule = field(default_factory=ShapeRule)
-    mapper_capacity: int = 128
-
-    def __post_init__(self) -> None:
-        def bad(name: str, why: str) -> ValueError:
-            return ValueError(f"Xiong2017Options: {name} {why}, got {getattr(self, name)!r}")
-
-        if self.segmentation not in ("auto", "hsv", "index"):
-            raise bad("segmentation", "must be 'auto', 'hsv' or 'index'")
-        if self.segmentation == "hsv" and self.hsv is None:
-            raise bad("hsv", "must be a trained HsvColourModel when segmentation='hsv'")
-        if self.index not in ops.INDICES:
-            raise bad("index", f"must be one of {list(ops.INDICES)}")
-        if self.threshold not in ops.THRESHOLDS:
-            raise bad("threshold", f"must be one of {list(ops.THRESHOLDS)}")
-        if self.median_px < 1 or self.median_px % 2 == 0:
-            raise bad("median_px", "must be an odd number of pixels >= 1")
-        if self.erosion_radius_m is not None and not self.erosion_radius_m > 0:
-            raise bad("erosion_radius_m", "must be > 0 m or None (automatic)")
-        for name in ("fallback_erosion_radius_m", "weed_max_area_m2"):
-            if not getattr(self, name) > 0:
-                raise bad(name, "must be > 0")
-        if not self.dilation_ratio >= 1.0:
-            raise bad("dilation_ratio", "must be >= 1 (the paper dilates by a bigger value)")
-        if not self.min_area_m2 >= 0:
-            raise bad("min_area_m2", "must be >= 0 m^2")
-        if self.isolated_by not in ("morphology", "shape"):
-            raise bad("isolated_by", "must be 'morphology' or 'shape'")
-        if self.mapper_capacity < 1:
-            raise bad("mapper_capacity", "must be >= 1")
-
-    @property
-    def uses_hsv(self) -> bool:
-        """Whether the plant mask comes from the HSV colour model."""
-        return self.segmentation == "hsv" or (self.segmentation == "auto" and self.hsv is not None)
 
 
 @dataclass(frozen=True)
@@ -417,15 +329,12 @@ __all__ = [
     "PAPER_SAMPLES",
     "PAPER_TOLERANCE",
     "HsvColourModel",
-    "SeparationScores",
     "ShapeRule",
     "Xiong2017Options",
     "Xiong2017Pipeline",
     "XiongMasks",
-    "evaluate_carrotweed",
     "fit_shape_rule",
     "mask_descriptors",
-    "score_separation",
     "train_hsv_from_mask",
     "train_hsv_from_points",
 ]

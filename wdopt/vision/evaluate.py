@@ -1,5 +1,9 @@
-"""Crop-vs-weed scores of a separation against a label image (0 soil, 1 weed, 2 crop), the
-carrotweed ``class_masks`` format; counts add up over images, ratios are taken at the end.
+"""Evaluation of a crop/weed separation against labelled masks: scores of predicted masks and
+weed centroids (:func:`score_separation`), and the Xiong 2017 pipeline run over the carrotweed data
+set (:func:`evaluate_carrotweed`).
+
+Labels are an image of 0 soil, 1 weed, 2 crop, the carrotweed ``class_masks`` format; counts add
+up over images, ratios are taken at the end.
 
 Three views:
 
@@ -19,16 +23,14 @@ import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
+from wdopt.models.camera import PinholeCamera
 from wdopt.vision import ops
-
-if TYPE_CHECKING:
-    from wdopt.models.camera import PinholeCamera
-    from wdopt.vision.xiong2017 import Xiong2017Options
+from wdopt.vision.frame import scaled_camera
+from wdopt.vision.xiong2017 import Xiong2017Options, Xiong2017Pipeline
 
 WEED, CROP = 1, 2
 
@@ -187,9 +189,6 @@ def evaluate_carrotweed(
     Returns:
         (pooled scores, scores per image name).
     """
-    from wdopt.vision.frame import scaled_camera
-    from wdopt.vision.xiong2017 import Xiong2017Pipeline
-
     root = Path(data_dir)
     per: dict[str, SeparationScores] = {}
     pipes: dict[tuple[int, int], Xiong2017Pipeline] = {}
