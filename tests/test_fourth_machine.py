@@ -71,3 +71,15 @@ def test_detect_finds_the_crops_of_both_rows(capsys, tmp_path):
     # The nearest crop of each row (Li's method), within 1 cm (5 px at 1.6 mm/px).
     for x, y in [(0.65, 0.225), (0.70, -0.225)]:
         assert min(math.hypot(x - fx, y - fy) for fx, fy in found) < 0.01
+
+
+def test_a_pipeline_the_registry_lacks_is_named_with_file_and_key(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(RIG.read_text().replace('pipeline = "li2015"', 'pipeline = "hough"'))
+    assert rigs.read(bad)["vision"]["pipeline"] == "hough"  # the schema names no method
+    frame = tmp_path / "f.png"
+    cv2.imwrite(str(frame), synthetic.render(rigs.load(RIG).camera, [], seed=0)[0])
+    code, _, err = run(capsys, "detect", "--rig", str(bad), str(frame))
+    assert code == 2
+    assert "bad.toml: [vision] pipeline must be one of ['li2015', 'xiong2017', 'zhang2025']" in err
+    assert "got 'hough'" in err

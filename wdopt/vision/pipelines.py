@@ -45,7 +45,8 @@ def build_pipeline(rig: Rig, *, pipeline: str | None = None, **options: Any) -> 
     if name is None:
         raise ValueError(f"{rig.source}: the rig has no [vision] section naming a pipeline")
     if name not in _REGISTRY:
-        raise ValueError(f"unknown vision pipeline {name!r}; choose one of {list(PIPELINES)}")
+        where = f"{rig.source}: [vision] pipeline" if pipeline is None else "pipeline"
+        raise ValueError(f"{where} must be one of {list(PIPELINES)}, got {name!r}")
     cls, opts_cls = _REGISTRY[name]
     settings: dict[str, Any] = {}
     if rig.vision is not None:
