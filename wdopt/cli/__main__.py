@@ -1,0 +1,7 @@
+"""``python -m wdopt.cli``: the `wdopt` command."""
+
+import sys
+
+from wdopt.cli import main
+
+sys.exit(main())

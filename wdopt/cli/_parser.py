@@ -1,0 +1,159 @@
+"""The argument parser of the `wdopt` command: the verb tree and argument types, nothing else.
+
+Each verb's handler is the ``run``-style function of its module (:mod:`.rig`, :mod:`.plan`, ...);
+those modules import their heavy dependencies inside the handler, so building the parser is cheap.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from . import demo, detect, optimise, plan, rig
+
+_EPILOG = (
+    "Compiled JAX programs are cached in $WDOPT_CACHE_DIR/jax (default "
+    "$XDG_CACHE_HOME/wdopt/jax or ~/.cache/wdopt/jax), so a second run skips compilation."
+)
+
+
+def positive_int(text: str) -> int:
+    """Parse a whole number >= 1 (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of the `wdopt` command."""
+    parser = argparse.ArgumentParser(
+        prog="wdopt",
+        description="Design, study and run vision-guided weeding machines.",
+        epilog=_EPILOG,
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_rig(sub)
+    _add_plan(sub)
+    _add_detect(sub)
+    _add_optimise(sub)
+    _add_demo(sub)
+    return parser
+
+
+def _add_rig(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("rig", help="inspect rig files")
+    rig_sub = p.add_subparsers(dest="rig_command", required=True, metavar="ACTION")
+    show = rig_sub.add_parser("show", help="print a rig as loaded, in SI")
+    show.add_argument("path", help="rig TOML file")
+    show.add_argument("--json", action="store_true", help="JSON in SI instead of a table")
+    show.set_defaults(func=rig.show)
+    rep = rig_sub.add_parser("report", help="print a rig's derived design quantities")
+    rep.add_argument("path", help="rig TOML file")
+    rep.add_argument("--json", action="store_true", help="JSON in SI instead of a table")
+    rep.set_defaults(func=rig.report)
+
+
+def _add_plan(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="order laser targets for a frame (Xiong 2017 planning)")
+    p.add_argument("--rig", required=True, help="rig TOML file with [[gimbal]] and [laser]")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--targets",
+        nargs="+",
+        metavar="CSV",
+        help="CSV file(s) with columns x_m,y_m (machine frame); one plan each",
+    )
+    source.add_argument(
+        "--random",
+        type=positive_int,
+        metavar="N",
+        help="draw N targets uniformly over the reachable area",
+    )
+    p.add_argument(
+        "--instances",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="with --random: K independent seeded instances",
+    )
+    p.add_argument(
+        "--method", choices=["random", "follow-x", "segmentation", "best"], default="segmentation"
+    )
+    p.add_argument(
+        "--gimbals",
+        type=int,
+        choices=[1, 2],
+        default=2,
+        help="treat with the first gimbal only, or both in parallel",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--split-axis",
+        choices=["x", "y"],
+        default="y",
+        help="machine axis of the paper's x (default y, the image's long side)",
+    )
+    p.add_argument("--direction", choices=["alternate", "same"], default="alternate")
+    p.add_argument("--size-is", choices=["targets", "blocks"], default="targets")
+    p.add_argument("--objective", choices=["angle", "time"], default="angle")
+    p.add_argument("--allocation", choices=["makespan", "position"], default="makespan")
+    p.add_argument(
+        "--kicks", type=positive_int, default=None, help="perturbation rounds of --method best"
+    )
+    p.add_argument(
+        "--skip-unreachable",
+        action="store_true",
+        help="plan the reachable targets and list the others instead of failing",
+    )
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=plan.run)
+
+
+def _add_detect(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("detect", help="run the rig's vision pipeline on images")
+    p.add_argument("--rig", required=True, help="rig TOML file with [camera] and [vision]")
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="images, processed in order")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--overlay", metavar="DIR", help="write images with the detections drawn")
+    p.add_argument("--masks", metavar="DIR", help="write plant masks (PNG, 255 = plant)")
+    p.add_argument(
+        "--repeat",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="time the pipeline N times per image (adds timing_ms)",
+    )
+    p.set_defaults(func=detect.run)
+
+
+def _add_optimise(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "optimise",
+        help="solve a rig's design problem (exit 1 if the solve did not converge)",
+    )
+    p.add_argument("rig", help="rig TOML file; its problems are in <rig>.problems.toml")
+    p.add_argument("--problem", help="problem name (see --list)")
+    p.add_argument("--list", action="store_true", help="list the rig's design problems")
+    p.add_argument("--solver", choices=["al", "ipopt"], default="al")
+    p.add_argument("--json", metavar="OUT", help="write the report as JSON to OUT (- = stdout)")
+    p.add_argument("--plots", metavar="DIR", help="write history and scan plots to DIR")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a problem parameter, unit suffix as in rig files (repeatable)",
+    )
+    p.set_defaults(func=optimise.run)
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the main job: reports and figures of the built-in rigs")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--rig", action="append", help="rig file (repeatable; default: rigs/*.toml)")
+    p.add_argument(
+        "--no-design", action="store_true", help="skip the design problems (rig reports only)"
+    )
+    p.set_defaults(func=demo.run)
