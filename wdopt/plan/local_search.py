@@ -60,7 +60,7 @@ def path_cost(cost: ArrayLike, order: ArrayLike, start_costs: ArrayLike | None =
     return total
 
 
-@partial(jax.jit, static_argnames=("kicks", "k", "kick_len"))
+@partial(jax.jit, static_argnames=("kicks", "k", "kick_len", "check"))
 def solve_open_path(
     cost: ArrayLike,
     order0: ArrayLike,
@@ -70,6 +70,7 @@ def solve_open_path(
     start_costs: ArrayLike | None = None,
     k: int = 8,
     kick_len: int = 50,
+    check: bool = True,
 ) -> tuple[Array, Array]:
     """Return a near-optimal open path over ``cost``, improving on ``order0``.
 
@@ -84,13 +85,16 @@ def solve_open_path(
             None: the path may start anywhere.
         k: candidate neighbours per node.
         kick_len: longest stretch a kick moves, nodes.
+        check: check at run time that ``order0`` is a permutation. The check is a host callback,
+            which keeps the compiled program out of JAX's persistent compilation cache; callers
+            whose ``order0`` is a permutation by construction pass False.
 
     Returns:
         (order (n,) int32, its path cost including the start move), never worse than ``order0``.
 
     Raises:
         ValueError: shapes disagree. A non-permutation ``order0`` raises at run time
-            (``equinox.error_if``).
+            (``equinox.error_if``) unless ``check`` is False.
     """
     cost = jnp.asarray(cost)
     if not jnp.issubdtype(cost.dtype, jnp.floating):
@@ -100,10 +104,11 @@ def solve_open_path(
     order0 = jnp.asarray(order0, jnp.int32)
     if order0.shape != (n,) or cost.shape != (n, n):
         raise ValueError(f"cost must be (n, n) and order0 (n,), got {cost.shape}, {order0.shape}")
-    is_perm = jnp.all(jnp.zeros(n, jnp.int32).at[order0].add(1, mode="drop") == 1)
-    order0 = jnp.asarray(
-        eqx.error_if(order0, ~is_perm, "order0 must be a permutation of 0 .. n - 1")
-    )
+    if check:
+        is_perm = jnp.all(jnp.zeros(n, jnp.int32).at[order0].add(1, mode="drop") == 1)
+        order0 = jnp.asarray(
+            eqx.error_if(order0, ~is_perm, "order0 must be a permutation of 0 .. n - 1")
+        )
     if n <= _BRUTE_FORCE_MAX_N:
         order = _brute_force(cost, sc)
     else:
@@ -131,31 +136,39 @@ def _search(
         _local_search, c, cand, cand_cost, tol=16 * eps, max_steps=64 * big_n * (k + 4)
     )
 
-    t = search(mv.make_tour(c, tour0), jnp.ones(big_n, bool))
-    t_cost = _cycle_cost(t)
-    t_kicks = _kick_moves(key, kicks, big_n, min(kick_len, (big_n - 2) // 2))
+    # At least one kick is drawn so the tables are never empty; round 0 does not use it.
+    t_kicks = _kick_moves(key, max(kicks, 1), big_n, min(kick_len, (big_n - 2) // 2))
+    inf = jnp.asarray(jnp.inf, c.dtype)
 
-    def kick(i, state):
+    # Round 0 is the first descent from order0 (no kick, every node active); rounds 1..kicks kick
+    # the current tour first. One loop body holds the only copy of the local search: inlined twice
+    # (descent, then kicks) it doubled what XLA compiles.
+    def round_(i, state):
         cur, cur_cost, best, best_cost = state
-        u, l1, l2 = t_kicks[0][i], t_kicks[1][i], t_kicks[2][i]
+        is_first = i == 0
+        j = jnp.maximum(i - 1, 0)
+        u, l1, l2 = t_kicks[0][j], t_kicks[1][j], t_kicks[2][j]
         if sc is None:
-            u = u + t_kicks[3][i]
+            u = u + t_kicks[3][j]
         else:  # cut no edge of the locked pair: u counts from the node after it
             is_fwd = cur.tour[(cur.pos[n] + 1) % big_n] == n + 1
             u = u + jnp.where(is_fwd, cur.pos[n + 1], cur.pos[n])
+        l1, l2 = jnp.where(is_first, 0, l1), jnp.where(is_first, 0, l2)  # l1 = l2 = 0: no kick
         ends = mv.block_move_ends(cur.tour, u, l1, l2)
         kicked = mv.make_tour(c, mv.block_move(cur.tour, u, l1, l2, jnp.array(False)))
-        new = search(kicked, jnp.zeros(big_n, bool).at[ends].set(True))
+        active = is_first | jnp.zeros(big_n, bool).at[ends].set(True)
+        new = search(kicked, active)
         new_cost = _cycle_cost(new)
-        is_kept = new_cost <= cur_cost + 4 * big_n * eps  # accept equal cost, up to rounding
+        # accept equal cost, up to rounding; the first descent is always taken
+        is_kept = is_first | (new_cost <= cur_cost + 4 * big_n * eps)
         cur = jax.tree.map(partial(jnp.where, is_kept), new, cur)
-        is_best = new_cost < best_cost
+        is_best = is_first | (new_cost < best_cost)
         best = jnp.where(is_best, new.tour, best)
-        return cur, jnp.where(is_kept, new_cost, cur_cost), best, jnp.minimum(new_cost, best_cost)
+        cur_cost = jnp.where(is_kept, new_cost, cur_cost)
+        return cur, cur_cost, best, jnp.where(is_best, new_cost, best_cost)
 
-    best = t.tour
-    if kicks > 0:
-        _, _, best, _ = jax.lax.fori_loop(0, kicks, kick, (t, t_cost, t.tour, t_cost))
+    t0 = mv.make_tour(c, tour0)
+    _, _, best, _ = jax.lax.fori_loop(0, kicks + 1, round_, (t0, inf, tour0, inf))
     return _read_path(best, n, has_start=sc is not None)
 
 

@@ -116,7 +116,9 @@ def _order_padded(
         cost = move_cost_matrix_rad(g, targets, model=model)
     else:
         cost = move_time_matrix_s(g, targets, model=model)
-    better, _ = local_search.solve_open_path(cost, order, key, kicks=kicks)
+    # segmentation_order is a permutation by construction: no run-time check (a host callback,
+    # which would keep this program out of the persistent compilation cache).
+    better, _ = local_search.solve_open_path(cost, order, key, kicks=kicks, check=False)
     return better, zero
 
 
@@ -265,10 +267,14 @@ def plan_gimbal(
                       float(total) - dwell_total, dwell_total, size)  # fmt: skip
 
 
+# One compiled program per target count, instead of one per eager comparison.
+_is_reachable = jax.jit(is_reachable)
+
+
 def reach_matrix(gimbals: list[Gimbal], targets_m: np.ndarray) -> np.ndarray:
     """Return (G, n) booleans: which gimbal can reach which target."""
     pts = jnp.asarray(targets_m)
-    return np.stack([np.asarray(is_reachable(g, pts)) for g in gimbals])
+    return np.stack([np.asarray(_is_reachable(g, pts)) for g in gimbals])
 
 
 def split_by_position(gimbals: list[Gimbal], targets_m: np.ndarray) -> np.ndarray:
