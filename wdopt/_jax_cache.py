@@ -30,8 +30,8 @@ from typing import Any
 
 ENV_VAR = "WDOPT_CACHE_DIR"
 
-# Every program these entry points compile is small; cache them all. A cache read (about a
-# millisecond) beats even the smallest XLA:CPU compile (about 10 ms).
+# Cache every program, however small: reading an entry back (a few ms) beats even the smallest
+# XLA:CPU compile (10-40 ms for one eager op), and the CLI's eager ops are most of its programs.
 _MIN_COMPILE_TIME_S = 0.0
 _MIN_ENTRY_SIZE_BYTES = -1  # -1: no size threshold, and JAX does not override it
 
