@@ -13,12 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wdopt.models import camera as cm
+from wdopt.models import li2015
 
 LI_F, LI_TILT, LI_H, W, H = 666.6667, math.radians(20.8), 1.85, 640, 480
 
 
 def li_cam() -> cm.PinholeCamera:
-    return cm.li2015_camera(
+    return li2015.camera(
         focal_px=LI_F, tilt_rad=LI_TILT, mount_height_m=LI_H, width_px=W, height_px=H
     )
 
@@ -39,22 +40,22 @@ PIXELS = np.array([[0.0, 0.0], [639.0, 0.0], [320.0, 240.0], [17.5, 470.25], [60
 def test_li_eqs_6_7_are_a_special_case_with_z_equal_h_over_cos_tilt():
     cam = li_cam()
     ground = cm.image_to_ground(cam, PIXELS)
-    ours = np.asarray(cm.li2015_from_machine(cam, ground))
-    xi = np.asarray(cm.li2015_image_from_pixels(cam, PIXELS))
+    ours = np.asarray(li2015.world_from_machine(cam, ground))
+    xi = np.asarray(li2015.image_from_pixels(cam, PIXELS))
     kw = dict(focal_px=LI_F, tilt_rad=LI_TILT, width_px=W, height_px=H)
-    z = float(cm.li2015_axis_distance_m(LI_H, LI_TILT))
+    z = float(li2015.axis_distance_m(LI_H, LI_TILT))
     assert z == pytest.approx(LI_H / math.cos(LI_TILT), rel=1e-15)
-    x_w, y_w = cm.li2015_world_from_image(xi[:, 0], xi[:, 1], axis_distance_m=z, **kw)
+    x_w, y_w = li2015.world_from_image(xi[:, 0], xi[:, 1], axis_distance_m=z, **kw)
     np.testing.assert_allclose(ours[:, 0], x_w, rtol=0, atol=1e-12)
     np.testing.assert_allclose(ours[:, 1], y_w, rtol=0, atol=1e-12)
     # Z is not the mounting height: with Z = h the paper's formulas miss by metres x (1 - cos tilt).
-    x_h, _ = cm.li2015_world_from_image(xi[:, 0], xi[:, 1], axis_distance_m=LI_H, **kw)
+    x_h, _ = li2015.world_from_image(xi[:, 0], xi[:, 1], axis_distance_m=LI_H, **kw)
     assert np.max(np.abs(ours[:, 0] - x_h)) > 0.03
 
 
 def test_li_eq_2_boundary_line_matches_projection():
     cam = li_cam()
-    z = cm.li2015_axis_distance_m(LI_H, LI_TILT)
+    z = li2015.axis_distance_m(LI_H, LI_TILT)
     kw = dict(focal_px=LI_F, tilt_rad=LI_TILT, axis_distance_m=z, width_px=W, height_px=H)
     y_i = np.linspace(0.0, 479.0, 7)
     for x_w in (-0.75, -0.25, 0.25, 0.75):
@@ -63,20 +64,20 @@ def test_li_eq_2_boundary_line_matches_projection():
         ys = np.linspace(-1.0, 1.5, 20001)
         ground = np.stack([ys + LI_H * math.tan(LI_TILT), -x_w * np.ones_like(ys)], axis=-1)
         uv = np.asarray(cm.ground_to_image(cam, ground))
-        li = np.asarray(cm.li2015_image_from_pixels(cam, uv))
+        li = np.asarray(li2015.image_from_pixels(cam, uv))
         order = np.argsort(li[:, 1])
         u_at = np.interp(y_i, li[order, 1], li[order, 0])
-        np.testing.assert_allclose(u_at, cm.li2015_boundary_x_image(x_w, y_i, **kw), atol=1e-6)
+        np.testing.assert_allclose(u_at, li2015.boundary_x_image(x_w, y_i, **kw), atol=1e-6)
 
 
 def test_li_eq_3_width_factor_matches_projected_region_width():
-    z = cm.li2015_axis_distance_m(LI_H, LI_TILT)
+    z = li2015.axis_distance_m(LI_H, LI_TILT)
     kw = dict(focal_px=LI_F, tilt_rad=LI_TILT, axis_distance_m=z, width_px=W, height_px=H)
     y_i = np.array([0.0, 100.0, 240.0, 479.0])
     width = np.asarray(
-        cm.li2015_boundary_x_image(0.2, y_i, **kw) - cm.li2015_boundary_x_image(-0.2, y_i, **kw)
+        li2015.boundary_x_image(0.2, y_i, **kw) - li2015.boundary_x_image(-0.2, y_i, **kw)
     )
-    factor = cm.li2015_width_factor(y_i, focal_px=LI_F, tilt_rad=LI_TILT, height_px=H)
+    factor = li2015.width_factor(y_i, focal_px=LI_F, tilt_rad=LI_TILT, height_px=H)
     np.testing.assert_allclose(factor, width[0] / width, rtol=1e-12)
     assert factor[0] == 1.0 and factor[-1] > 1.2  # far lines image narrower, so they count up
 
@@ -258,3 +259,52 @@ def test_distortion_free_shortcut_equals_the_newton_loop():
     g_eager = jax.jacfwd(lambda t: ground(cam, t))(0.36)
     g_traced = jax.jit(jax.jacfwd(ground, 1))(cam, 0.36)
     np.testing.assert_allclose(g_eager, g_traced, rtol=1e-10)
+
+
+def _has_loop(jaxpr) -> bool:
+    return any(e.primitive.name in ("scan", "while") for e in jaxpr.jaxpr.eqns)
+
+
+def test_distortion_free_shortcut_skips_the_newton_loop_for_array_fields():
+    # The fields are float arrays; concrete zeros still skip the loop (none is traced: fori_loop
+    # with a fixed count traces as scan), a non-zero coefficient or traced coefficients run it.
+    cam = cm.PinholeCamera(666.7, 666.7, 320.0, 239.0, 1.85, math.radians(20.8))
+    assert isinstance(cam.k1, jax.Array) and cam.k1.dtype == jnp.float64
+    px = jnp.array([[100.0, 300.0]])
+
+    def loops(c):
+        jaxpr = jax.make_jaxpr(
+            lambda t: cm.image_to_ground(eqx.tree_at(lambda k: k.tilt_rad, c, t), px)
+        )
+        return _has_loop(jaxpr(0.36))
+
+    assert not loops(cam)
+    assert loops(eqx.tree_at(lambda k: k.k1, cam, -0.2))
+    assert _has_loop(jax.make_jaxpr(cm.image_to_ground)(cam, px))  # traced zeros
+
+
+def test_undistort_holds_where_the_distortion_jacobian_is_singular():
+    # p2 = -1/2: at normalised (1, 0) the Jacobian's d(yd)/dy = 1 + 2 p2 x is exactly 0, and so is
+    # det. Newton cannot step there; the iterate is held, so value and gradient stay finite (an
+    # unguarded step divided by det = 0).
+    cam = cm.PinholeCamera(600.0, 600.0, 320.0, 240.0, 1.5, 0.2, p2=-0.5)
+    xy = jnp.array([1.0, 0.0])
+    np.testing.assert_array_equal(cm.undistort_normalized(cam, xy), [1.0, 0.0])
+
+    def f(p2, xy):
+        return jnp.sum(cm.undistort_normalized(eqx.tree_at(lambda k: k.p2, cam, p2), xy))
+
+    g_p2, g_xy = jax.grad(f, argnums=(0, 1))(-0.5, xy)
+    assert np.isfinite(g_p2) and np.all(np.isfinite(g_xy))
+    np.testing.assert_array_equal(g_xy, [1.0, 1.0])  # held: the result is the input
+    # Through the whole back-projection: the pixel of that normalised point maps to the ground.
+    pixel = jnp.array([320.0 + 600.0, 240.0])
+    ground, jac = (
+        cm.image_to_ground(cam, pixel),
+        jax.jacfwd(lambda u: cm.image_to_ground(cam, u))(pixel),
+    )
+    assert np.all(np.isfinite(ground)) and np.all(np.isfinite(jac))
+    # Elsewhere the guard changes nothing: a regular point still round-trips.
+    xy_ok = jnp.array([0.1, -0.05])
+    back = cm.undistort_normalized(cam, cm.distort_normalized(cam, xy_ok))
+    np.testing.assert_allclose(back, xy_ok, rtol=0, atol=1e-12)

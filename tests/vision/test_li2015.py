@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 
 from wdopt import rigs
 from wdopt.models import camera as cm
+from wdopt.models import li2015
 from wdopt.vision import ops
 from wdopt.vision import synthetic as syn
 from wdopt.vision.li2015 import (
@@ -111,8 +112,8 @@ def check_rows(result, plants, labels, offset, tol=POS_TOL_M):
 
 
 def li_camera() -> cm.PinholeCamera:
-    return cm.li2015_camera(focal_px=666.6667, tilt_rad=math.radians(20.8), mount_height_m=1.85,
-                            width_px=640, height_px=480)  # fmt: skip
+    return li2015.camera(focal_px=666.6667, tilt_rad=math.radians(20.8), mount_height_m=1.85,
+                         width_px=640, height_px=480)  # fmt: skip
 
 
 @pytest.mark.parametrize("offset", [0.0, 0.03, -0.075])
@@ -120,21 +121,21 @@ def test_region_bounds_are_li_eq_2_for_the_li_camera(offset):
     cam = li_camera()
     geo = RegionGeometry(cam, np.array(ROW_Y), 0.15, 0.005)
     reg = geo.regions(offset)
-    z = cm.li2015_axis_distance_m(1.85, math.radians(20.8))
+    z = li2015.axis_distance_m(1.85, math.radians(20.8))
     kw = dict(focal_px=666.6667, tilt_rad=math.radians(20.8), axis_distance_m=z, width_px=640,
               height_px=480)  # fmt: skip
     y_i = 479.0 - np.arange(480)  # Li's line index counts up from the bottom
     for k, y in enumerate(ROW_Y):
         # Li's x_w is to the image right: machine -y (camera centred, x_w = -y).
         x_left, x_right = -(y + offset + 0.15), -(y + offset - 0.15)
-        u_l = np.asarray(cm.li2015_boundary_x_image(x_left, y_i, **kw))
-        u_r = np.asarray(cm.li2015_boundary_x_image(x_right, y_i, **kw))
+        u_l = np.asarray(li2015.boundary_x_image(x_left, y_i, **kw))
+        u_r = np.asarray(li2015.boundary_x_image(x_right, y_i, **kw))
         np.testing.assert_allclose(reg.u_left[k], u_l, atol=1e-6)
         np.testing.assert_allclose(reg.u_right[k], u_r, atol=1e-6)
         np.testing.assert_array_equal(reg.lo[k], np.clip(np.ceil(u_l), 0, 640))
         np.testing.assert_array_equal(reg.hi[k], np.clip(np.floor(u_r) + 1, 0, 640))
-        factor = cm.li2015_width_factor(y_i, focal_px=666.6667, tilt_rad=math.radians(20.8),
-                                        height_px=480)  # fmt: skip
+        factor = li2015.width_factor(y_i, focal_px=666.6667, tilt_rad=math.radians(20.8),
+                                     height_px=480)  # fmt: skip
         np.testing.assert_allclose(reg.factor[k], factor, rtol=1e-9)  # eq. (3)
 
 

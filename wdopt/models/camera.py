@@ -22,6 +22,8 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
+from ._fields import float_field
+
 _UNDISTORT_NEWTON_STEPS = 12
 
 
@@ -38,23 +40,25 @@ class PinholeCamera(eqx.Module):
         yaw_rad: rotation of the viewing direction about the vertical, left positive.
         x_m, y_m: position of the optical centre in the machine frame.
         image_width_px, image_height_px: image size (static).
+
+    The numeric fields are stored as float arrays (Python numbers are converted at construction).
     """
 
-    fx_px: ArrayLike
-    fy_px: ArrayLike
-    cx_px: ArrayLike
-    cy_px: ArrayLike
-    mount_height_m: ArrayLike
-    tilt_rad: ArrayLike
-    k1: ArrayLike = 0.0
-    k2: ArrayLike = 0.0
-    p1: ArrayLike = 0.0
-    p2: ArrayLike = 0.0
-    k3: ArrayLike = 0.0
-    roll_rad: ArrayLike = 0.0
-    yaw_rad: ArrayLike = 0.0
-    x_m: ArrayLike = 0.0
-    y_m: ArrayLike = 0.0
+    fx_px: ArrayLike = float_field()
+    fy_px: ArrayLike = float_field()
+    cx_px: ArrayLike = float_field()
+    cy_px: ArrayLike = float_field()
+    mount_height_m: ArrayLike = float_field()
+    tilt_rad: ArrayLike = float_field()
+    k1: ArrayLike = float_field(default=0.0)
+    k2: ArrayLike = float_field(default=0.0)
+    p1: ArrayLike = float_field(default=0.0)
+    p2: ArrayLike = float_field(default=0.0)
+    k3: ArrayLike = float_field(default=0.0)
+    roll_rad: ArrayLike = float_field(default=0.0)
+    yaw_rad: ArrayLike = float_field(default=0.0)
+    x_m: ArrayLike = float_field(default=0.0)
+    y_m: ArrayLike = float_field(default=0.0)
     image_width_px: int = eqx.field(static=True, default=640)
     image_height_px: int = eqx.field(static=True, default=480)
 
@@ -135,11 +139,12 @@ def _distortion_jacobian(cam: PinholeCamera, x: Array, y: Array) -> tuple[Array,
 
 
 def _is_distortion_free(cam: PinholeCamera) -> bool:
-    # True only for concrete zero coefficients (Python or numpy numbers, not tracers): the
-    # Newton loop is then the identity and skipping it saves compile time (several seconds for
-    # design problems that differentiate through back-projection twice).
+    # True only for concrete coefficients (not tracers) that are all exactly zero: the Newton loop
+    # is then the identity and skipping it saves compile time (several seconds for design problems
+    # that differentiate through back-projection twice). A rig's camera is closed over by the
+    # compiled design functions, so its coefficients stay concrete there.
     coeffs = (cam.k1, cam.k2, cam.p1, cam.p2, cam.k3)
-    return all(isinstance(k, int | float | np.number) and k == 0.0 for k in coeffs)
+    return all(not isinstance(k, jax.core.Tracer) and not np.any(np.asarray(k)) for k in coeffs)
 
 
 def undistort_normalized(cam: PinholeCamera, xy_distorted: ArrayLike) -> Array:
@@ -147,7 +152,9 @@ def undistort_normalized(cam: PinholeCamera, xy_distorted: ArrayLike) -> Array:
 
     Newton on the analytic 2x2 distortion Jacobian converges quadratically for the moderate
     distortion of real lenses; a fixed step count keeps the function jit/vmap/grad-safe. Starting
-    point: the distorted coordinates themselves. Without distortion the first step is exact.
+    point: the distorted coordinates themselves. Without distortion the first step is exact. Where
+    the Jacobian is singular (|det| <= machine epsilon) the step is skipped, so the result stays
+    finite (and is not an inverse there).
     """
     target = jnp.asarray(xy_distorted)
     if _is_distortion_free(cam):
@@ -160,7 +167,13 @@ def undistort_normalized(cam: PinholeCamera, xy_distorted: ArrayLike) -> Array:
         rx, ry = d[..., 0] - tx, d[..., 1] - ty
         a, b, c, e = _distortion_jacobian(cam, x, y)
         det = a * e - b * c
-        return x - (e * rx - b * ry) / det, y - (a * ry - c * rx) / det
+        # Where the Jacobian is singular (the fold of a strong distortion) the inverse is not
+        # defined: hold the iterate. Double-where keeps the value and gradient finite there.
+        is_regular = jnp.abs(det) > jnp.finfo(det.dtype).eps
+        det_safe = jnp.where(is_regular, det, 1.0)
+        dx = jnp.where(is_regular, (e * rx - b * ry) / det_safe, 0.0)
+        dy = jnp.where(is_regular, (a * ry - c * rx) / det_safe, 0.0)
+        return x - dx, y - dy
 
     x, y = jax.lax.fori_loop(0, _UNDISTORT_NEWTON_STEPS, step, (tx, ty))
     return jnp.stack([x, y], axis=-1)
@@ -179,7 +192,7 @@ def intrinsic_matrix(cam: PinholeCamera) -> Array:
     )
 
 
-def machine_to_camera(cam: PinholeCamera, points_in_machine: ArrayLike) -> Array:
+def camera_from_machine(cam: PinholeCamera, points_in_machine: ArrayLike) -> Array:
     """Transform points (..., 3) from the machine frame into the camera frame."""
     r = machine_from_camera_rotation(cam)
     rel = jnp.asarray(points_in_machine) - camera_centre_in_machine(cam)
@@ -191,7 +204,7 @@ def project_to_image(cam: PinholeCamera, points_in_machine: ArrayLike) -> Array:
 
     Points behind the camera (camera z <= 0) have no image and give NaN.
     """
-    pc = machine_to_camera(cam, points_in_machine)
+    pc = camera_from_machine(cam, points_in_machine)
     z = pc[..., 2]
     in_front = z > 0.0
     safe_z = jnp.where(in_front, z, 1.0)  # double-where: finite gradients where the point is behind
@@ -310,102 +323,3 @@ def is_row_fully_in_view(footprint: ArrayLike, row_y_m: ArrayLike) -> Array:
         return (y >= lo) & (y <= hi)
 
     return crosses(fp[0], fp[1]) & crosses(fp[2], fp[3])
-
-
-# --- Li et al. 2015, the paper's special case -----------------------------------------------------
-#
-# Li's world frame (Fig. 6b): origin where the optical axis meets the ground, x_w lateral to the
-# image right, y_w forward. Li's image frame: x_i = u, y_i counted up the image from the bottom row,
-# so y_i = (I_y - 1) - v ("i increases from 0 to 479 up the image", eq. 3). The paper's principal
-# point (I_x/2, I_y/2) in those coordinates is cx = I_x/2, cy = I_y/2 - 1 in OpenCV pixels.
-#
-# Z in eqs. (2), (6), (7) is the distance from the optical centre to the ground along the optical
-# axis, Z = h / cos(phi) for mounting height h and tilt phi. Derivation: a pixel offset (a, b) from
-# the principal point (b up the image) has the camera-frame ray (a, -b, f). Its vertical drop per
-# unit of ray parameter is f cos(phi) - b sin(phi), so it meets the ground at scale
-# s = h / (f cos(phi) - b sin(phi)); the lateral coordinate is
-# s a = (h / cos(phi)) a / (f - b tan(phi)), which is eq. (6) with Z = h / cos(phi); the forward
-# distance from the axis point is h tan(phi + beta) - h tan(phi) with tan(beta) = b / f, which
-# simplifies to (h / cos(phi)) b / (f cos(phi) - b sin(phi)), eq. (7).
-
-
-def li2015_axis_distance_m(mount_height_m: ArrayLike, tilt_rad: ArrayLike) -> Array:
-    """Return Li's Z: the optical-axis distance to the ground, h / cos(phi)."""
-    return jnp.asarray(mount_height_m) / jnp.cos(tilt_rad)
-
-
-def li2015_world_from_image(
-    x_i: ArrayLike,
-    y_i: ArrayLike,
-    *,
-    focal_px: ArrayLike,
-    tilt_rad: ArrayLike,
-    axis_distance_m: ArrayLike,
-    width_px: int,
-    height_px: int,
-) -> tuple[Array, Array]:
-    """Return Li's world (x_w, y_w) from image (x_i, y_i), eqs. (6) and (7)."""
-    a = jnp.asarray(x_i) - width_px / 2
-    b = jnp.asarray(y_i) - height_px / 2
-    z = jnp.asarray(axis_distance_m)
-    x_w = z * a / (focal_px - b * jnp.tan(tilt_rad))  # Li 2015 eq. (6)
-    y_w = z * b / (focal_px * jnp.cos(tilt_rad) - b * jnp.sin(tilt_rad))  # eq. (7)
-    return x_w, y_w
-
-
-def li2015_boundary_x_image(
-    x_w: ArrayLike,
-    y_i: ArrayLike,
-    *,
-    focal_px: ArrayLike,
-    tilt_rad: ArrayLike,
-    axis_distance_m: ArrayLike,
-    width_px: int,
-    height_px: int,
-) -> Array:
-    """Return the image abscissa x_i of the ground line at lateral x_w on image line y_i (eq. 2)."""
-    b = jnp.asarray(y_i) - height_px / 2
-    return jnp.asarray(x_w) * (focal_px - b * jnp.tan(tilt_rad)) / axis_distance_m + width_px / 2
-
-
-def li2015_width_factor(
-    y_i: ArrayLike, *, focal_px: ArrayLike, tilt_rad: ArrayLike, height_px: int
-) -> Array:
-    """Return Li's perspective factor W_0 / W_i for image line y_i, eq. (3).
-
-    A target region of fixed ground width has image width proportional to f - (y_i - I_y/2) tan(phi)
-    (eq. 2), so the factor is that quantity at the bottom line (y_i = 0) over its value at y_i.
-    """
-    t = jnp.tan(tilt_rad)
-    w0 = focal_px - (0.0 - height_px / 2) * t
-    wi = focal_px - (jnp.asarray(y_i) - height_px / 2) * t
-    return jnp.asarray(w0 / wi)
-
-
-def li2015_camera(
-    *, focal_px: float, tilt_rad: float, mount_height_m: float, width_px: int, height_px: int
-) -> PinholeCamera:
-    """Return the distortion-free camera of Li's eqs. (2), (6), (7), optical centre at x = y = 0."""
-    return PinholeCamera(
-        fx_px=focal_px,
-        fy_px=focal_px,
-        cx_px=width_px / 2,
-        cy_px=height_px / 2 - 1,
-        mount_height_m=mount_height_m,
-        tilt_rad=tilt_rad,
-        image_width_px=width_px,
-        image_height_px=height_px,
-    )
-
-
-def li2015_from_machine(cam: PinholeCamera, points_on_ground: ArrayLike) -> Array:
-    """Express machine-frame ground points (..., 2) in Li's world frame (x_w, y_w)."""
-    g = jnp.asarray(points_on_ground)
-    axis_x = cam.x_m + cam.mount_height_m * jnp.tan(cam.tilt_rad)
-    return jnp.stack([-(g[..., 1] - cam.y_m), g[..., 0] - axis_x], axis=-1)
-
-
-def li2015_image_from_pixels(cam: PinholeCamera, pixels: ArrayLike) -> Array:
-    """Express OpenCV pixels (..., 2) in Li's image coordinates (x_i, y_i)."""
-    uv = jnp.asarray(pixels)
-    return jnp.stack([uv[..., 0], (cam.image_height_px - 1) - uv[..., 1]], axis=-1)
