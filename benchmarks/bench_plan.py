@@ -11,6 +11,7 @@ are compared with in the same run.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import time
@@ -31,7 +32,10 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=31)
     args = ap.parse_args()
     jax.config.update("jax_enable_x64", True)
-    g = Gimbal(height_m=0.32, reach_x_min_m=-0.1, reach_x_max_m=0.1, reach_y_min_m=-0.15,
+    # Xiong 2017 sec. 2.4.1: h = 320 mm, MX-64 servos (0.088 deg, 330 deg/s under load), centred
+    # above the 200 x 300 mm area.
+    g = Gimbal(height_m=0.32, step_rad=math.radians(0.088), speed_rad_per_s=math.radians(330.0),
+               reach_x_min_m=-0.1, reach_x_max_m=0.1, reach_y_min_m=-0.15,
                reach_y_max_m=0.15)  # fmt: skip
     rng = np.random.default_rng(0)
     print(f"{'n':>4} " + " ".join(f"{m:>14}" for m in METHODS) + "   (median ms; x follow-x)")

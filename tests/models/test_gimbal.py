@@ -11,9 +11,9 @@ from fdcheck import assert_grad_matches_fd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from paper_gimbal import xiong2017_gimbal
 
 from wdopt.models.gimbal import (
-    Gimbal,
     angles_from_ground,
     check_gimbal,
     coverage_grid,
@@ -26,13 +26,12 @@ from wdopt.models.gimbal import (
     pointing_error_m,
     quantize_angles,
     resolution_map,
-    xiong2017_gimbal,
 )
 
 MODELS = ("exact", "separable")
 STEP = math.radians(0.088)
 # An off-centre gimbal so that the x_m, y_m offsets are exercised everywhere.
-G = Gimbal(height_m=0.41, x_m=0.03, y_m=-0.02, reach_x_min_m=-0.2, reach_x_max_m=0.25)
+G = xiong2017_gimbal(height_m=0.41, x_m=0.03, y_m=-0.02, reach_x_min_m=-0.2, reach_x_max_m=0.25)
 POINTS = np.array([[0.11, 0.07], [-0.13, 0.19], [0.02, -0.16], [0.21, -0.05], [-0.07, -0.12]])
 MM = 1e-3
 
@@ -74,7 +73,7 @@ def test_exact_inverse_points_the_ray_at_the_target():
 
 
 def test_signs_positive_theta_forward_positive_alpha_left():
-    g = Gimbal(height_m=0.32)
+    g = xiong2017_gimbal()
     fwd, left = np.asarray(ground_from_angles(g, [[0.0, 0.1], [0.1, 0.0]]))
     assert fwd[0] > 0 and fwd[1] == 0
     assert left[1] > 0 and left[0] == 0
@@ -115,7 +114,7 @@ _round_trip = {
     angles=arrays(np.float64, (8, 2), elements=st.floats(-1.2, 1.2)),
 )
 def test_round_trips_are_identity(h, centre, offsets, angles):
-    g = Gimbal(height_m=h, x_m=centre[0], y_m=centre[1])
+    g = xiong2017_gimbal(height_m=h, x_m=centre[0], y_m=centre[1])
     points = centre + h * offsets
     for m in MODELS:
         ground, angles_back = _round_trip[m](g, points, angles)
@@ -205,7 +204,7 @@ def test_paper_resolution_range_with_centred_gimbal():
     )
     np.testing.assert_allclose(ground_resolution_m(g, corner) / MM, [0.658, 0.600], atol=0.0005)
     # A gimbal above a corner of its area does not reproduce the paper's range.
-    g_corner = Gimbal(height_m=0.32, reach_x_min_m=0.0, reach_x_max_m=0.2, reach_y_max_m=0.3)
+    g_corner = xiong2017_gimbal(reach_x_min_m=0.0, reach_x_max_m=0.2, reach_y_max_m=0.3)
     g_corner = eqx.tree_at(lambda g: g.reach_y_min_m, g_corner, 0.0)
     res, _ = resolution_map(g_corner, nx=21, ny=31, model="separable")
     assert np.all(np.asarray(res).max(axis=(0, 1)) / MM > [0.65, 0.9])
@@ -327,7 +326,7 @@ def test_grid_helpers_jit_equal_eager():
 def test_check_gimbal_accepts_good_and_returns_it():
     g = xiong2017_gimbal()
     assert check_gimbal(g) is g
-    assert check_gimbal(Gimbal(height_m=np.array([0.3, 0.4]), accel_rad_per_s2=50.0))
+    assert check_gimbal(xiong2017_gimbal(height_m=np.array([0.3, 0.4]), accel_rad_per_s2=50.0))
 
 
 @pytest.mark.parametrize(
@@ -345,6 +344,6 @@ def test_check_gimbal_accepts_good_and_returns_it():
     ],
 )
 def test_check_gimbal_rejects_bad_fields(change, message):
-    g = Gimbal(**{"height_m": 0.32, **change})
+    g = xiong2017_gimbal(**change)
     with pytest.raises(ValueError, match=message):
         check_gimbal(g)

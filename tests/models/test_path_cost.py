@@ -11,8 +11,9 @@ from fdcheck import assert_grad_matches_fd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from paper_gimbal import xiong2017_gimbal
 
-from wdopt.models.gimbal import Gimbal, angles_from_ground, xiong2017_gimbal
+from wdopt.models.gimbal import angles_from_ground
 from wdopt.models.path_cost import (
     move_angles_rad,
     move_cost_rad,
@@ -22,7 +23,7 @@ from wdopt.models.path_cost import (
 )
 
 MODELS = ("exact", "separable")
-G = Gimbal(height_m=0.32, x_m=0.01, y_m=-0.02, accel_rad_per_s2=60.0)
+G = xiong2017_gimbal(x_m=0.01, y_m=-0.02, accel_rad_per_s2=60.0)
 SPEED = math.radians(330.0)
 TARGETS = np.array(
     [[0.061, 0.112], [-0.083, -0.041], [0.027, 0.138], [0.094, -0.127], [-0.046, 0.019]]
@@ -159,7 +160,7 @@ def test_grads_match_central_differences(model, smoothing):
 
     def unpack(x):
         """Targets (10), height, speed, accel, dwell (5) from one vector: one compile per cost."""
-        g = Gimbal(
+        g = xiong2017_gimbal(
             height_m=x[10], x_m=0.01, y_m=-0.02, speed_rad_per_s=x[11], accel_rad_per_s2=x[12]
         )
         return g, x[:10].reshape(5, 2), x[13:]
@@ -238,7 +239,7 @@ targets_strategy = arrays(np.float64, (N, 2), elements=st.floats(-1.0, 1.0)).map
     lambda u: u * np.array([0.1, 0.15])
 )
 gimbals = st.builds(
-    lambda h, a: Gimbal(height_m=h, accel_rad_per_s2=a),
+    lambda h, a: xiong2017_gimbal(height_m=h, accel_rad_per_s2=a),
     st.floats(0.15, 0.8),
     st.sampled_from([math.inf, 60.0, 8.0]),
 )

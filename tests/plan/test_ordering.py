@@ -8,12 +8,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from paper_gimbal import xiong2017_gimbal
 
-from wdopt.models.gimbal import Gimbal
 from wdopt.plan import ordering
 
-G = Gimbal(height_m=0.32, reach_x_min_m=-0.1, reach_x_max_m=0.1, reach_y_min_m=-0.15,
-           reach_y_max_m=0.15)  # fmt: skip
+G = xiong2017_gimbal()
 
 
 _STATIC = ("split_axis", "direction", "size_is", "objective", "model")

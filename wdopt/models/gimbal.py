@@ -20,13 +20,13 @@ rotation centre. The paper's eqn 1 uses x = h tan(theta), y = h tan(alpha) (mode
 which drops the 1/cos(alpha) lengthening of the shoulder's lever arm. The two differ by
 x (1/cos(alpha) - 1): 10.4 mm at the corner (100, 150) mm of the paper's area.
 
-Paper reproduction (tests/models/test_gimbal.py): h = 320 mm, Delta = 0.088 deg, coverage 200 mm
-(x) by 300 mm (y) with the rotation centre above the centre of its area (x in [-100, 100] mm,
-y in [-150, 150] mm). The separable model gives the paper's (Delta_x, Delta_y) from (0.49, 0.49)
-mm at the centre to (0.54, 0.60) mm at the corners (eqn 1 cells 0.4915 -> 0.5396 and 0.5996 mm).
-The exact model gives 0.586 x 0.604 mm per servo step at the corner (0.658 x 0.600 mm for the
-bounding box of the step cell). A gimbal above a corner of its area would give up to 0.68 x 0.92
-mm, so the paper's numbers fix the centred placement.
+Paper reproduction (tests/models/test_gimbal.py with the gimbal of tests/paper_gimbal.py): h = 320
+mm, Delta = 0.088 deg, coverage 200 mm (x) by 300 mm (y) with the rotation centre above the centre
+of its area (x in [-100, 100] mm, y in [-150, 150] mm). The separable model gives the paper's
+(Delta_x, Delta_y) from (0.49, 0.49) mm at the centre to (0.54, 0.60) mm at the corners (eqn 1
+cells 0.4915 -> 0.5396 and 0.5996 mm). The exact model gives 0.586 x 0.604 mm per servo step at
+the corner (0.658 x 0.600 mm for the bounding box of the step cell). A gimbal above a corner of its
+area would give up to 0.68 x 0.92 mm, so the paper's numbers fix the centred placement.
 
 Quantisation alone (round to the nearest step) misses by 0.18 mm on average, 0.39 mm at worst,
 over that area (separable; exact: 0.19 and 0.43 mm), a tenth of the paper's measured 1.97 mm mean
@@ -48,6 +48,8 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
+from ._fields import float_field, optional_float_field
+
 Model = Literal["exact", "separable"]
 QuantizeMode = Literal["floor", "round"]
 
@@ -58,34 +60,38 @@ _MODES = ("floor", "round")
 class Gimbal(eqx.Module):
     """A two-servo (waist alpha, shoulder theta) laser gimbal, SI units.
 
-    Defaults are the Dynamixel MX-64 servos of Xiong 2017 and the paper's 200 x 300 mm coverage area
-    centred on the machine origin.
+    The servos and the coverage area are the machine's: they come from the rig file's [[gimbal]]
+    entry (``wdopt.rigs``), with no defaults here.
 
     Attributes:
         height_m: height h of the laser rotation centre above the ground (> 0).
-        x_m, y_m: rotation centre position in the machine frame.
-        step_rad: servo resolution Delta (0.088 deg for the MX-64).
-        speed_rad_per_s: servo speed under load (330 deg/s at 0.9 Nm in the paper).
-        accel_rad_per_s2: servo acceleration limit; inf means none (the paper's assumption).
+        step_rad: servo resolution Delta (> 0).
+        speed_rad_per_s: servo speed under load, used for move times (> 0).
         reach_x_min_m, reach_x_max_m, reach_y_min_m, reach_y_max_m: coverage rectangle in the
             machine frame.
+        x_m, y_m: rotation centre position in the machine frame (default 0).
+        accel_rad_per_s2: servo acceleration limit; inf (the default) means none.
+        no_load_speed_rad_per_s: servo speed without load (> 0), or None; informative, the
+            kinematics and move times do not use it.
+        name: label of the gimbal in reports (static), or None.
+        servo: the servo model, free text (static), or None.
+
+    The numeric fields are stored as float arrays (Python numbers are converted at construction).
     """
 
-    height_m: ArrayLike
-    x_m: ArrayLike = 0.0
-    y_m: ArrayLike = 0.0
-    step_rad: ArrayLike = math.radians(0.088)
-    speed_rad_per_s: ArrayLike = math.radians(330.0)
-    accel_rad_per_s2: ArrayLike = math.inf
-    reach_x_min_m: ArrayLike = -0.100
-    reach_x_max_m: ArrayLike = 0.100
-    reach_y_min_m: ArrayLike = -0.150
-    reach_y_max_m: ArrayLike = 0.150
-
-
-def xiong2017_gimbal() -> Gimbal:
-    """Return the paper's gimbal: h = 320 mm, centred above its 200 x 300 mm coverage area."""
-    return Gimbal(height_m=0.320)
+    height_m: ArrayLike = float_field()
+    step_rad: ArrayLike = float_field()
+    speed_rad_per_s: ArrayLike = float_field()
+    reach_x_min_m: ArrayLike = float_field()
+    reach_x_max_m: ArrayLike = float_field()
+    reach_y_min_m: ArrayLike = float_field()
+    reach_y_max_m: ArrayLike = float_field()
+    x_m: ArrayLike = float_field(default=0.0)
+    y_m: ArrayLike = float_field(default=0.0)
+    accel_rad_per_s2: ArrayLike = float_field(default=math.inf)
+    no_load_speed_rad_per_s: ArrayLike | None = optional_float_field()
+    name: str | None = eqx.field(static=True, default=None)
+    servo: str | None = eqx.field(static=True, default=None)
 
 
 def _check_model(model: str) -> None:
@@ -93,16 +99,16 @@ def _check_model(model: str) -> None:
         raise ValueError(f"model must be one of {_MODELS}, got {model!r}")
 
 
-def angles_from_ground(g: Gimbal, points_in_machine: ArrayLike, *, model: Model = "exact") -> Array:
+def angles_from_ground(g: Gimbal, points_on_ground: ArrayLike, *, model: Model = "exact") -> Array:
     """Return the servo angles [alpha, theta] (..., 2), rad, that point the beam at ground points.
 
     Args:
         g: the gimbal.
-        points_in_machine: (..., 2) ground (x, y), machine frame, metres.
+        points_on_ground: (..., 2) ground (x, y), machine frame, metres.
         model: "exact" (module docstring) or "separable" (Xiong 2017 eqn 1's x = h tan theta).
     """
     _check_model(model)
-    p = jnp.asarray(points_in_machine)
+    p = jnp.asarray(points_on_ground)
     dx, dy = p[..., 0] - g.x_m, p[..., 1] - g.y_m
     h = jnp.asarray(g.height_m)
     alpha = jnp.arctan2(dy, h)
@@ -140,7 +146,7 @@ def quantize_angles(g: Gimbal, angles: ArrayLike, *, mode: QuantizeMode = "floor
 
 
 def ground_cell_m(
-    g: Gimbal, points_in_machine: ArrayLike, *, model: Model = "exact"
+    g: Gimbal, points_on_ground: ArrayLike, *, model: Model = "exact"
 ) -> tuple[Array, Array]:
     """Return the ground cell (lower, upper), each (..., 2) machine (x, y) in metres, of a point.
 
@@ -151,7 +157,7 @@ def ground_cell_m(
     are its axis-aligned bounding box: x and y are monotonic in each angle over one step (no step
     straddles zero), so the box is spanned by the four corners.
     """
-    lo = quantize_angles(g, angles_from_ground(g, points_in_machine, model=model), mode="floor")
+    lo = quantize_angles(g, angles_from_ground(g, points_on_ground, model=model), mode="floor")
     hi = lo + g.step_rad
     corners = jnp.stack(
         [
@@ -166,21 +172,19 @@ def ground_cell_m(
     return jnp.min(ground, axis=-2), jnp.max(ground, axis=-2)
 
 
-def ground_resolution_m(
-    g: Gimbal, points_in_machine: ArrayLike, *, model: Model = "exact"
-) -> Array:
+def ground_resolution_m(g: Gimbal, points_on_ground: ArrayLike, *, model: Model = "exact") -> Array:
     """Return the size [along_x, along_y] (..., 2), metres, of the point's ground cell (eqn 1).
 
     This is :func:`ground_cell_m`'s upper minus lower bound: the paper's laser ground resolution.
     It is piecewise constant in the point (zero gradient there); use
     :func:`ground_resolution_smooth_m` for design by gradient.
     """
-    lower, upper = ground_cell_m(g, points_in_machine, model=model)
+    lower, upper = ground_cell_m(g, points_on_ground, model=model)
     return upper - lower
 
 
 def ground_resolution_smooth_m(
-    g: Gimbal, points_in_machine: ArrayLike, *, model: Model = "exact"
+    g: Gimbal, points_on_ground: ArrayLike, *, model: Model = "exact"
 ) -> Array:
     """Return the ground length [along_x, along_y] (..., 2), metres, of one servo step at a point.
 
@@ -193,7 +197,7 @@ def ground_resolution_smooth_m(
     sin alpha / cos^2 alpha, to along_x and leaves along_y at h Delta / cos^2 alpha, so for the
     exact model the two agree only where theta or alpha is zero.
     """
-    a = angles_from_ground(g, points_in_machine, model=model)
+    a = angles_from_ground(g, points_on_ground, model=model)
     alpha, theta = a[..., 0], a[..., 1]
     hd = g.height_m * g.step_rad
     ca2 = jnp.cos(alpha) ** 2
@@ -232,7 +236,7 @@ def resolution_map(
 
 def pointing_error_m(
     g: Gimbal,
-    points_in_machine: ArrayLike,
+    points_on_ground: ArrayLike,
     *,
     model: Model = "exact",
     plant_model: Model | None = None,
@@ -245,7 +249,7 @@ def pointing_error_m(
     models this is the quantisation error alone; ``model="separable", plant_model="exact"`` adds
     the error of driving a real gimbal with the paper's simplified inverse.
     """
-    p = jnp.asarray(points_in_machine)
+    p = jnp.asarray(points_on_ground)
     commanded = quantize_angles(g, angles_from_ground(g, p, model=model), mode=mode)
     hit = ground_from_angles(g, commanded, model=model if plant_model is None else plant_model)
     d2 = jnp.sum((hit - p) ** 2, axis=-1)
@@ -267,9 +271,9 @@ def mean_pointing_error_m(
     return jnp.mean(pointing_error_m(g, points, model=model, plant_model=plant_model, mode=mode))
 
 
-def is_reachable(g: Gimbal, points_in_machine: ArrayLike) -> Array:
+def is_reachable(g: Gimbal, points_on_ground: ArrayLike) -> Array:
     """Return True (...,) where ground points lie inside the reach rectangle, edges included."""
-    p = jnp.asarray(points_in_machine)
+    p = jnp.asarray(points_on_ground)
     x, y = p[..., 0], p[..., 1]
     return (
         (x >= g.reach_x_min_m)
@@ -286,11 +290,20 @@ _UNITS = {
     "step_rad": "rad",
     "speed_rad_per_s": "rad/s",
     "accel_rad_per_s2": "rad/s^2",
+    "no_load_speed_rad_per_s": "rad/s",
     "reach_x_min_m": "m",
     "reach_x_max_m": "m",
     "reach_y_min_m": "m",
     "reach_y_max_m": "m",
 }
+
+_POSITIVE = (
+    "height_m",
+    "step_rad",
+    "speed_rad_per_s",
+    "accel_rad_per_s2",
+    "no_load_speed_rad_per_s",
+)
 
 
 def check_gimbal(g: Gimbal) -> Gimbal:
@@ -298,17 +311,21 @@ def check_gimbal(g: Gimbal) -> Gimbal:
 
     Raises:
         ValueError: naming the field, its offending value and unit, when a field is NaN or infinite
-            (accel may be +inf: no limit), height, step, speed or accel is <= 0, or a reach minimum
-            is not below its maximum. Fields may be arrays (stacked variants); all entries count.
+            (accel may be +inf: no limit), height, step, speed, accel or the no-load speed (when
+            given) is <= 0, or a reach minimum is not below its maximum. Fields may be arrays
+            (stacked variants); all entries count.
     """
-    values = {name: np.asarray(getattr(g, name), dtype=float) for name in _UNITS}
+    values = {
+        name: np.asarray(getattr(g, name), dtype=float)
+        for name in _UNITS
+        if getattr(g, name) is not None  # no_load_speed_rad_per_s is optional
+    }
     for name, v in values.items():
         bad = np.isnan(v) | (np.isinf(v) & (name != "accel_rad_per_s2"))
         if np.any(bad):
             raise ValueError(f"Gimbal.{name} must be finite, got {v[bad].flat[0]} {_UNITS[name]}")
-    for name in ("height_m", "step_rad", "speed_rad_per_s", "accel_rad_per_s2"):
-        v = values[name]
-        if np.any(v <= 0.0):
+    for name in _POSITIVE:
+        if name in values and np.any((v := values[name]) <= 0.0):
             bound = "> 0 (inf: no limit)" if name == "accel_rad_per_s2" else "> 0"
             raise ValueError(
                 f"Gimbal.{name} must be {bound} {_UNITS[name]}, got {v[v <= 0.0].flat[0]}"
