@@ -5,6 +5,7 @@ crossings, brute-force distances, hard grid counts), closed forms, float64 centr
 """
 
 import functools
+import logging
 import re
 
 import equinox as eqx
@@ -25,6 +26,11 @@ HYP = settings(max_examples=25, deadline=None)
 def rotor_with_ratio(lam, *, R=0.12, spin=10.0, **kw):
     """Return a rotor with speed ratio lam: v = lam * omega * R."""
     return bl.TineRotor(R, spin, lam * spin * R, **kw)
+
+
+def numpy_fields(tool):
+    """Return the tool with numpy fields, for the numpy references (the model stores JAX arrays)."""
+    return jax.tree.map(np.asarray, tool)
 
 
 def np_tips(R, spin, v, lateral, phase, n, t):
@@ -235,6 +241,7 @@ STEMS = np.concatenate([STEMS, [[_X[0, 1], _Y[0, 1]]]])
 
 def brute_min_distance(rot, c, n=1_000_001, span=0.8):
     """Minimum tip distance to c over axis x in c_x +- span, dense time sampling, numpy."""
+    rot = numpy_fields(rot)
     t = np.linspace(
         (c[0] - span) / rot.forward_speed_m_per_s, (c[0] + span) / rot.forward_speed_m_per_s, n
     )
@@ -359,6 +366,7 @@ def hard_fraction(rot, x0, x1, b, rp, nx, ny, samples_per_tine=40_000):
     marked set differs from the exact one only for nodes within ds^2 / (4 w) ~ 3e-8 m of the strip
     boundary.
     """
+    rot = numpy_fields(rot)
     w, R, v = rot.tine_width_m, rot.radius_m, rot.forward_speed_m_per_s
     t = np.linspace((x0 - R - w) / v, (x1 + R + w) / v, samples_per_tine)
     x, y = np_tips(R, rot.spin_rad_per_s, v, rot.axis_lateral_m, rot.phase_rad, rot.tine_count, t)
@@ -471,6 +479,7 @@ def test_disc_signed_distance_vs_reference_and_hand_values():
 
 
 def brute_disc_clearance(disc, r, n=1_000_001):
+    disc = numpy_fields(disc)
     R, beta, v, d = disc.radius_m, disc.cutout_rad, disc.forward_speed_m_per_s, disc.axis_lateral_m
     T = 2 * (R + abs(d)) / v  # wider than any window in which the stem can meet the solid
     t = np.linspace(-T, T, n)
@@ -594,6 +603,15 @@ def test_smooth_stem_clearance_gradient_is_smooth_where_the_exact_one_kinks():
         )
 
 
+def smooth_band_of(p, args):
+    """Return the smooth swept band of ZHANG_ROTOR with (radius, phase, forward speed) = p."""
+    R, phase, v = p
+    rot = eqx.tree_at(
+        lambda r: (r.radius_m, r.phase_rad, r.forward_speed_m_per_s), ZHANG_ROTOR, (R, phase, v)
+    )
+    return bl.swept_band_fraction_smooth(rot, *args)
+
+
 def test_smooth_swept_band_tends_to_the_exact_form_and_has_fd_gradients():
     args = (0.0, 0.25, 0.12, 0.018)
     exact = float(bl.swept_band_fraction(ZHANG_ROTOR, *args, sharpness_m=1e-4, grid=(32, 16)))
@@ -606,12 +624,114 @@ def test_smooth_swept_band_tends_to_the_exact_form_and_has_fd_gradients():
     # Design defaults (2 mm edges, 0.5 mm softness): strips about 1 mm wider each side than 10 mm.
     assert exact < soft < 1.35 * exact
 
-    def f(p):
-        R, phase, v = p
-        rot = eqx.tree_at(
-            lambda r: (r.radius_m, r.phase_rad, r.forward_speed_m_per_s), ZHANG_ROTOR, (R, phase, v)
-        )
-        return bl.swept_band_fraction_smooth(rot, *args)
-
+    f = functools.partial(smooth_band_of, args=args)
     p = np.array([0.10, 1.0472, 0.45])
     np.testing.assert_allclose(jax.grad(f)(p), central_diff(f, p), rtol=1e-5, atol=1e-8)
+
+
+# --- Array fields and the compiled cores ----------------------------------------------------------
+
+
+def test_fields_are_float_arrays_and_drive_fields_are_optional():
+    rot = bl.TineRotor(0.1, 5, 0.4, tine_count=3)
+    assert all(isinstance(x, jax.Array) and x.dtype == jnp.float64 for x in jax.tree.leaves(rot))
+    assert rot.spin_min_rad_per_s is None and rot.motor_power_w is None and rot.units == 1
+    disc = bl.CutoutDisc(0.15, 1.0, 4.0, 0.3, 0.1, motor_power_w=250, units=4)
+    assert disc.motor_power_w.dtype == jnp.float64 and disc.units == 4
+    # The drive fields do not change the kinematics.
+    plain = bl.CutoutDisc(0.15, 1.0, 4.0, 0.3, 0.1)
+    assert float(bl.disc_stem_clearance_m(disc, 0.01)) == float(
+        bl.disc_stem_clearance_m(plain, 0.01)
+    )
+
+
+def _compiles(caplog, name):
+    return sum(f"Compiling jit({name})" in r.getMessage() for r in caplog.records)
+
+
+def test_eager_calls_with_new_values_compile_each_core_once(caplog):
+    # Odd sample counts: shapes no other test compiles, so the first call here compiles.
+    caplog.set_level(logging.WARNING, logger="jax")
+    stem = np.array([[0.1, 0.02]])
+    with jax.log_compiles():
+        for v in (0.3, 0.4, 0.5):
+            rot = bl.TineRotor(0.1, 5.0, v, tine_width_m=0.01, tine_count=3)
+            bl.stem_clearance_m(rot, stem, 0.005, samples=37)
+            bl.swept_band_fraction(rot, 0.0, 0.2 + v, 0.05, 0.02, grid=(4, 3), samples=37)
+            bl.disc_stem_clearance_m(bl.CutoutDisc(0.15, 1.0, 4.0, v, 0.1), 0.01, samples=37)
+    assert _compiles(caplog, "_min_distances") == 1
+    assert _compiles(caplog, "_swept_band") == 1
+    assert _compiles(caplog, "disc_pass_clearances") == 1
+
+
+def test_drive_field_messages():
+    cases = [
+        (bl.TineRotor(0.1, 5.0, 0.4, units=0), "TineRotor.units must be an integer >= 1, got 0"),
+        (
+            bl.TineRotor(0.1, 5.0, 0.4, spin_min_rad_per_s=-1.0),
+            "TineRotor.spin_min_rad_per_s must be > 0, got -1.0 rad/s",
+        ),
+        (
+            bl.TineRotor(0.1, 5.0, 0.4, spin_min_rad_per_s=9.0, spin_max_rad_per_s=5.0),
+            "TineRotor.spin_max_rad_per_s must be >= spin_min_rad_per_s = 9.0 rad/s, got 5.0 rad/s",
+        ),
+        (
+            li_disc(working_depth_m=-0.01),
+            "CutoutDisc.working_depth_m must be >= 0, got -0.01 m",
+        ),
+        (li_disc(motor_voltage_v=0.0), "CutoutDisc.motor_voltage_v must be > 0, got 0.0 V"),
+    ]
+    for tool, msg in cases:
+        check = bl.check_rotor if isinstance(tool, bl.TineRotor) else bl.check_disc
+        with pytest.raises(ValueError, match=re.escape(msg)):
+            check(tool)
+    full = dict(spin_min_rad_per_s=2.0, spin_max_rad_per_s=20.0, control_width_m=0.2)
+    bl.check_rotor(bl.TineRotor(0.1, 5.0, 0.4, working_depth_m=0.0, units=2, **full))
+    bl.check_disc(li_disc(motor_power_w=250.0, motor_voltage_v=24.0, **full))
+
+
+# --- Forward speed zero: the smooth forms sample one revolution -----------------------------------
+
+
+def test_smooth_stem_clearance_at_zero_speed_is_the_circle_with_finite_gradients():
+    # At v = 0 the tips go round the circle of radius R about the axis: the exact clearance is
+    # | |c - axis| - R | - r - w/2, here [0.05, 0.2] - 0.005 (as the exact form's v = 0 test).
+    rot = bl.TineRotor(0.1, 5.0, 0.0, tine_width_m=0.01, tine_count=3)
+    c = jnp.array([[0.03, 0.04], [0.3, 0.0]])
+    exact = np.array([0.05, 0.2]) - 0.005
+    np.testing.assert_allclose(bl.stem_clearance_m(rot, c, 0.0), exact, atol=1e-12)
+    smooth = np.asarray(bl.stem_clearance_smooth_m(rot, c, 0.0, samples=2048))
+    assert np.all(smooth <= exact + 1e-5) and np.all(exact - smooth < 3e-3)
+    sharper = bl.stem_clearance_smooth_m(rot, c, 0.0, softness_m=5e-5, samples=8192)
+    assert np.all(np.abs(np.asarray(sharper) - exact) < 5e-4)
+
+    def f(p):
+        R, v, phase = p
+        moved = eqx.tree_at(
+            lambda r: (r.radius_m, r.forward_speed_m_per_s, r.phase_rad), rot, (R, v, phase)
+        )
+        return bl.stem_clearance_smooth_m(moved, c, 0.0)
+
+    p = jnp.array([0.1, 0.0, 0.0])
+    jac = np.asarray(jax.jacrev(f)(p))
+    assert np.all(np.isfinite(jac))
+    # d clearance / dR: +1 for the stem inside the circle, -1 outside (weighted samples: ~1).
+    np.testing.assert_allclose(jac[:, 0], [1.0, -1.0], atol=1e-2)
+
+
+def test_smooth_swept_band_at_zero_speed_matches_the_exact_form():
+    rot = eqx.tree_at(lambda r: r.forward_speed_m_per_s, ZHANG_ROTOR, 0.0)
+    args = (0.0, 0.25, 0.12, 0.018)
+    exact = float(bl.swept_band_fraction(rot, *args, sharpness_m=1e-4, grid=(32, 16)))
+    smooth = float(bl.swept_band_fraction_smooth(rot, *args, sharpness_m=1e-4,
+                                                 softness_m=1e-5, samples=4096))  # fmt: skip
+    assert 0.0 < exact < 1.0
+    assert abs(smooth - exact) <= 2.0 / 490  # as at v > 0: two grid nodes at most
+
+    f = functools.partial(smooth_band_of, args=args)
+    p = np.array([0.10, 1.0472, 0.0])
+    g = np.asarray(jax.grad(f)(p))
+    assert np.all(np.isfinite(g)) and np.isfinite(float(f(p)))
+    # In R and phase (v stays 0) the gradient is the central difference's.
+    fd = central_diff(lambda q: f(np.array([q[0], q[1], 0.0])), p[:2])
+    np.testing.assert_allclose(g[:2], fd, rtol=1e-5, atol=1e-8)

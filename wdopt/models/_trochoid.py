@@ -47,21 +47,23 @@ def tine_offsets_rad(tine_count: int) -> Array:
 
 
 def tip_kinematics(
-    radius: ArrayLike,
-    spin: ArrayLike,
-    speed: ArrayLike,
-    lateral: ArrayLike,
-    theta: ArrayLike,
-    t: ArrayLike,
+    *,
+    radius_m: ArrayLike,
+    spin_rad_per_s: ArrayLike,
+    forward_speed_m_per_s: ArrayLike,
+    axis_lateral_m: ArrayLike,
+    theta_rad: ArrayLike,
+    t_s: ArrayLike,
 ) -> tuple[Array, Array, Array]:
     """Return tip position, velocity and acceleration (..., 2) for tine angles theta at times t.
 
-    Zhang 2025 eq. (25) with the axis moving along y = lateral: x = v t + R sin(theta),
-    y = lateral + R cos(theta), theta = omega t + const.
+    Zhang 2025 eq. (25) with the axis moving along y = axis_lateral: x = v t + R sin(theta),
+    y = axis_lateral + R cos(theta), theta = omega t + const. Units m, m/s, m/s^2.
     """
-    radius, spin, speed = jnp.asarray(radius), jnp.asarray(spin), jnp.asarray(speed)
-    s, c = jnp.sin(theta), jnp.cos(theta)
-    p = jnp.stack([speed * t + radius * s, lateral + radius * c], axis=-1)
+    radius, spin = jnp.asarray(radius_m), jnp.asarray(spin_rad_per_s)
+    speed, t = jnp.asarray(forward_speed_m_per_s), jnp.asarray(t_s)
+    s, c = jnp.sin(theta_rad), jnp.cos(theta_rad)
+    p = jnp.stack([speed * t + radius * s, axis_lateral_m + radius * c], axis=-1)
     dp = jnp.stack([speed + radius * spin * c, -radius * spin * s], axis=-1)
     ddp = jnp.stack([-radius * spin**2 * s, -radius * spin**2 * c], axis=-1)
     return p, dp, ddp
@@ -176,7 +178,14 @@ def min_distance_to_tips(
 
     def kin(s: Array) -> tuple[Array, Array, Array]:  # (N, M) -> (N, M, 2) each
         t = t_mid + s * half
-        p, dp, ddp = tip_kinematics(R, om, v, lateral, om * t + offs, t)
+        p, dp, ddp = tip_kinematics(
+            radius_m=R,
+            spin_rad_per_s=om,
+            forward_speed_m_per_s=v,
+            axis_lateral_m=lateral,
+            theta_rad=om * t + offs,
+            t_s=t,
+        )
         return p - c, dp * half, ddp * half**2
 
     def dist_sq(s: Array) -> Array:
