@@ -49,7 +49,7 @@ def test_xiong_and_zhang_rigs_in_si():
     assert x.platform is not None and x.platform.step_m == pytest.approx(0.214)
     z = rigs.load(ZHANG)
     assert z.blade is not None and z.blade.tine_count == 3
-    assert z.blade.spin_min_rad_per_s == pytest.approx(math.pi)
+    assert z.blade.drive is not None and z.blade.drive.spin_min_rad_per_s == pytest.approx(math.pi)
     assert z.travel.tested_speeds_m_per_s == (0.30, 0.40, 0.45, 0.55)
     assert z.field.stem_radius_m == pytest.approx(0.008)
 

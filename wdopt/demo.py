@@ -12,6 +12,7 @@ from wdopt.report import ReportError, rig_report, save_rig_figure
 from wdopt.report.claims import claim_value
 from wdopt.rigs import Rig
 
+
 def _summary(rigs: list[Rig], reports: list[dict[str, Any]]) -> str:
     lines = [
         "# wdopt design summary",

@@ -100,14 +100,15 @@ def desync_damage(design: dict[str, float], plants: int) -> list[dict[str, Any]]
     """Drive the 0.45 m/s design at each paper speed with the spin clipped to the motor range."""
     rig = rigs.load(RIG)
     b = rig.blade
-    assert b is not None and b.spin_min_rad_per_s is not None and b.spin_max_rad_per_s is not None
+    d = b.drive if b is not None else None
+    assert d is not None and d.spin_min_rad_per_s is not None and d.spin_max_rad_per_s is not None
     assert rig.field.stem_radius_m is not None
     spacing = 0.25
     stems = np.stack([spacing * np.arange(1, plants + 1), np.zeros(plants)], axis=-1)
     out = []
     for v in PAPER_SPEEDS:
         sync = 2 * math.pi * v / (3 * spacing)
-        spin = min(max(sync, b.spin_min_rad_per_s), b.spin_max_rad_per_s)
+        spin = min(max(sync, float(d.spin_min_rad_per_s)), float(d.spin_max_rad_per_s))
         rotor = bm.TineRotor(
             radius_m=design["radius_m"],
             spin_rad_per_s=spin,

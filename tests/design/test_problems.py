@@ -8,9 +8,7 @@ import numpy as np
 import pytest
 
 from wdopt import rigs
-from wdopt.design import al
-from wdopt.design import optimise
-from wdopt.report import outcome_report, write_outcome
+from wdopt.design import al, optimise
 from wdopt.design.problem import ProblemError, compile_problem
 from wdopt.design.problems import (
     ProblemFileError,
@@ -19,6 +17,7 @@ from wdopt.design.problems import (
     problem_file_for,
 )
 from wdopt.design.sensitivity import sensitivities
+from wdopt.report import outcome_report, write_outcome
 
 ROOT = Path(__file__).resolve().parents[2]
 LI = ROOT / "rigs" / "li2015_intrarow.toml"

@@ -136,7 +136,7 @@ def test_nan_during_the_solve_is_a_status_of_both_solvers():
     [
         ((Variable("camera.tilt_deg", 30.0, 10.0),), r"bounds must be finite with lower < upper"),
         ((Variable("camera.tlit_deg", 0.0, 10.0),), r"no field 'tlit_deg'"),
-        ((Variable("blade.tine_width_mm", 1.0, 10.0),), r"blade.tine_width_mm.*is not set"),
+        ((Variable("blade.control_width_mm", 1.0, 10.0),), r"control_width_mm.*is not set"),
         ((Variable("gimbals.0.height_mm", 1.0, 10.0),), r"index 0 out of range"),
         ((Variable("camera.image_width_px", 100, 1000),), r"discrete \(static\) field"),
         ((), "at least one variable"),

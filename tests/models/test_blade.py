@@ -635,9 +635,9 @@ def test_smooth_swept_band_tends_to_the_exact_form_and_has_fd_gradients():
 def test_fields_are_float_arrays_and_drive_fields_are_optional():
     rot = bl.TineRotor(0.1, 5, 0.4, tine_count=3)
     assert all(isinstance(x, jax.Array) and x.dtype == jnp.float64 for x in jax.tree.leaves(rot))
-    assert rot.spin_min_rad_per_s is None and rot.motor_power_w is None and rot.units == 1
-    disc = bl.CutoutDisc(0.15, 1.0, 4.0, 0.3, 0.1, motor_power_w=250, units=4)
-    assert disc.motor_power_w.dtype == jnp.float64 and disc.units == 4
+    assert rot.drive is None and rot.control_width_m is None and rot.units == 1
+    disc = bl.CutoutDisc(0.15, 1.0, 4.0, 0.3, 0.1, drive=bl.ToolDrive(power_w=250), units=4)
+    assert disc.drive.power_w.dtype == jnp.float64 and disc.units == 4
     # The drive fields do not change the kinematics.
     plain = bl.CutoutDisc(0.15, 1.0, 4.0, 0.3, 0.1)
     assert float(bl.disc_stem_clearance_m(disc, 0.01)) == float(
@@ -668,26 +668,37 @@ def test_drive_field_messages():
     cases = [
         (bl.TineRotor(0.1, 5.0, 0.4, units=0), "TineRotor.units must be an integer >= 1, got 0"),
         (
-            bl.TineRotor(0.1, 5.0, 0.4, spin_min_rad_per_s=-1.0),
-            "TineRotor.spin_min_rad_per_s must be > 0, got -1.0 rad/s",
+            bl.TineRotor(0.1, 5.0, 0.4, drive=bl.ToolDrive(spin_min_rad_per_s=-1.0)),
+            "TineRotor.drive.spin_min_rad_per_s must be > 0, got -1.0 rad/s",
         ),
         (
-            bl.TineRotor(0.1, 5.0, 0.4, spin_min_rad_per_s=9.0, spin_max_rad_per_s=5.0),
-            "TineRotor.spin_max_rad_per_s must be >= spin_min_rad_per_s = 9.0 rad/s, got 5.0 rad/s",
+            bl.TineRotor(
+                0.1, 5.0, 0.4, drive=bl.ToolDrive(spin_min_rad_per_s=9.0, spin_max_rad_per_s=5.0)
+            ),
+            "TineRotor.drive.spin_max_rad_per_s must be >= spin_min_rad_per_s = 9.0 rad/s, "
+            "got 5.0 rad/s",
         ),
         (
             li_disc(working_depth_m=-0.01),
             "CutoutDisc.working_depth_m must be >= 0, got -0.01 m",
         ),
-        (li_disc(motor_voltage_v=0.0), "CutoutDisc.motor_voltage_v must be > 0, got 0.0 V"),
+        (
+            li_disc(drive=bl.ToolDrive(voltage_v=0.0)),
+            "CutoutDisc.drive.voltage_v must be > 0, got 0.0 V",
+        ),
     ]
     for tool, msg in cases:
         check = bl.check_rotor if isinstance(tool, bl.TineRotor) else bl.check_disc
         with pytest.raises(ValueError, match=re.escape(msg)):
             check(tool)
-    full = dict(spin_min_rad_per_s=2.0, spin_max_rad_per_s=20.0, control_width_m=0.2)
-    bl.check_rotor(bl.TineRotor(0.1, 5.0, 0.4, working_depth_m=0.0, units=2, **full))
-    bl.check_disc(li_disc(motor_power_w=250.0, motor_voltage_v=24.0, **full))
+    drive = bl.ToolDrive(spin_min_rad_per_s=2.0, spin_max_rad_per_s=20.0)
+    bl.check_rotor(
+        bl.TineRotor(0.1, 5.0, 0.4, working_depth_m=0.0, units=2, control_width_m=0.2, drive=drive)
+    )
+    full = bl.ToolDrive(
+        spin_min_rad_per_s=2.0, spin_max_rad_per_s=20.0, power_w=250.0, voltage_v=24
+    )
+    bl.check_disc(li_disc(control_width_m=0.2, drive=full))
 
 
 # --- Forward speed zero: the smooth forms sample one revolution -----------------------------------

@@ -11,8 +11,7 @@ from ._common import CliError, start_jax
 def run(args: argparse.Namespace) -> int:
     """Validate every rig, then write the demo outputs to ``args.out``."""
     start_jax()
-    from wdopt import rigs
-    from wdopt import demo
+    from wdopt import demo, rigs
 
     paths = [Path(p) for p in args.rig] if args.rig else rigs.builtin_rig_paths()
     if not paths:

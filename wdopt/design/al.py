@@ -37,7 +37,6 @@ from wdopt.design.problem import Compiled
 from wdopt.design.solution import STATUS, Solution, bound_multipliers
 
 
-
 @dataclass(frozen=True)
 class ALSettings:
     """Augmented-Lagrangian settings (tolerances on the scaled problem)."""

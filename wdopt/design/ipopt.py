@@ -19,8 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from wdopt.design.solution import Solution, bound_multipliers
 from wdopt.design.problem import Compiled, initial_values_si
+from wdopt.design.solution import Solution, bound_multipliers
 
 
 class _JaxCallback(casadi.Callback):

@@ -19,9 +19,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from wdopt._units import si_name
 from wdopt.design import al
 from wdopt.design.ipopt import solve_ipopt
-from wdopt._units import si_name
 from wdopt.design.problem import Compiled, compile_problem, initial_values_si
 from wdopt.design.problems import ProblemSpec, build_problem
 from wdopt.design.solution import Solution
@@ -76,9 +76,7 @@ def start_point(c: Compiled, spec: ProblemSpec, params: Mapping[str, float]) -> 
     return xs[best]
 
 
-def _solve(
-    c: Compiled, spec: ProblemSpec, solver: Solver, params: Mapping[str, float]
-) -> Solution:
+def _solve(c: Compiled, spec: ProblemSpec, solver: Solver, params: Mapping[str, float]) -> Solution:
     x0 = start_point(c, spec, params)
     if solver == "al":
         return al.solve(c, x0_si=x0, params=params)

@@ -19,8 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from wdopt.design.solution import Solution
 from wdopt.design.problem import Compiled
+from wdopt.design.solution import Solution
 
 
 @dataclass(frozen=True)

@@ -13,5 +13,6 @@ from wdopt.models import gimbal as gimbal
 from wdopt.models import path_cost as path_cost
 from wdopt.models.blade import CutoutDisc as CutoutDisc
 from wdopt.models.blade import TineRotor as TineRotor
+from wdopt.models.blade import ToolDrive as ToolDrive
 from wdopt.models.camera import PinholeCamera as PinholeCamera
 from wdopt.models.gimbal import Gimbal as Gimbal

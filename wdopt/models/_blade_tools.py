@@ -10,6 +10,21 @@ from . import _trochoid as tr
 from ._fields import float_field, optional_float_field
 
 
+class ToolDrive(eqx.Module):
+    """The motor that spins a rotating tool: its spin range and rating, SI units (all optional).
+
+    Attributes:
+        spin_min_rad_per_s, spin_max_rad_per_s: the spin range the drive can hold (> 0), or None.
+        power_w: rated power (> 0), or None.
+        voltage_v: supply voltage (> 0), or None.
+    """
+
+    spin_min_rad_per_s: ArrayLike | None = optional_float_field()
+    spin_max_rad_per_s: ArrayLike | None = optional_float_field()
+    power_w: ArrayLike | None = optional_float_field()
+    voltage_v: ArrayLike | None = optional_float_field()
+
+
 class TineRotor(eqx.Module):
     """A rotor of N tines of tip radius R on a vertical axis moving forward, SI units.
 
@@ -22,14 +37,12 @@ class TineRotor(eqx.Module):
         tine_width_m: working width w of one tine (>= 0); a tine sweeps a strip of width w centred
             on its tip path.
         tine_count: number N of equally spaced tines (static).
-        spin_min_rad_per_s, spin_max_rad_per_s: the drive's spin range (> 0), or None.
         control_width_m: width of the band the tool works across the row (> 0), or None.
         working_depth_m: working depth in the soil (>= 0), or None.
-        motor_power_w: rated power of the drive motor (> 0), or None.
-        motor_voltage_v: supply voltage of the drive motor (> 0), or None.
+        drive: the motor that spins the tool (:class:`ToolDrive`), or None.
         units: number of identical tools on the machine, e.g. one per row (static, >= 1).
 
-    The fields from ``spin_min_rad_per_s`` on describe the tool's drive and working band (the rig
+    The fields from ``control_width_m`` on describe the working band and the drive (the rig
     file's [blade] section); the kinematics do not use them. The numeric fields are stored as float
     arrays (Python numbers are converted at construction).
     """
@@ -41,12 +54,9 @@ class TineRotor(eqx.Module):
     phase_rad: ArrayLike = float_field(default=0.0)
     tine_width_m: ArrayLike = float_field(default=0.0)
     tine_count: int = eqx.field(static=True, default=1)
-    spin_min_rad_per_s: ArrayLike | None = optional_float_field()
-    spin_max_rad_per_s: ArrayLike | None = optional_float_field()
     control_width_m: ArrayLike | None = optional_float_field()
     working_depth_m: ArrayLike | None = optional_float_field()
-    motor_power_w: ArrayLike | None = optional_float_field()
-    motor_voltage_v: ArrayLike | None = optional_float_field()
+    drive: ToolDrive | None = None
     units: int = eqx.field(static=True, default=1)
 
 
@@ -60,15 +70,13 @@ class CutoutDisc(eqx.Module):
         forward_speed_m_per_s: forward speed v of the axis (>= 0).
         axis_lateral_m: lateral offset d of the axis from the crop row, |d| < R.
         phase_rad: direction of the cut-out bisector when the axis is abeam the crop (t = 0).
-        spin_min_rad_per_s, spin_max_rad_per_s: the drive's spin range (> 0), or None.
         control_width_m: width of the band the tool works across the row (> 0), or None.
         working_depth_m: working depth in the soil (>= 0), or None.
-        motor_power_w: rated power of the drive motor (> 0), or None.
-        motor_voltage_v: supply voltage of the drive motor (> 0), or None.
+        drive: the motor that spins the disc (:class:`ToolDrive`), or None.
         units: number of identical tools on the machine, e.g. one disc per row (static, >= 1).
 
-    As for :class:`TineRotor`, the fields from ``spin_min_rad_per_s`` on describe the drive and
-    working band and are not used by the kinematics; numeric fields are stored as float arrays.
+    As for :class:`TineRotor`, the fields from ``control_width_m`` on describe the working band and
+    the drive and are not used by the kinematics; numeric fields are stored as float arrays.
     """
 
     radius_m: ArrayLike = float_field()
@@ -77,12 +85,9 @@ class CutoutDisc(eqx.Module):
     forward_speed_m_per_s: ArrayLike = float_field()
     axis_lateral_m: ArrayLike = float_field()
     phase_rad: ArrayLike = float_field(default=0.0)
-    spin_min_rad_per_s: ArrayLike | None = optional_float_field()
-    spin_max_rad_per_s: ArrayLike | None = optional_float_field()
     control_width_m: ArrayLike | None = optional_float_field()
     working_depth_m: ArrayLike | None = optional_float_field()
-    motor_power_w: ArrayLike | None = optional_float_field()
-    motor_voltage_v: ArrayLike | None = optional_float_field()
+    drive: ToolDrive | None = None
     units: int = eqx.field(static=True, default=1)
 
 
@@ -99,27 +104,38 @@ def _check_count(owner: str, field: str, n: object) -> None:
         raise ValueError(f"{owner}.{field} must be an integer >= 1, got {n!r}")
 
 
-# (field, unit, requirement, test) of the optional drive and band fields, checked when given.
-_OPTIONAL = (
-    ("spin_min_rad_per_s", "rad/s", "> 0", lambda a: a > 0),
-    ("spin_max_rad_per_s", "rad/s", "> 0", lambda a: a > 0),
+# (field, unit, requirement, test) of the optional band and drive fields, checked when given.
+_BAND = (
     ("control_width_m", "m", "> 0", lambda a: a > 0),
     ("working_depth_m", "m", ">= 0", lambda a: a >= 0),
-    ("motor_power_w", "W", "> 0", lambda a: a > 0),
-    ("motor_voltage_v", "V", "> 0", lambda a: a > 0),
 )
+_DRIVE = (
+    ("spin_min_rad_per_s", "rad/s", "> 0", lambda a: a > 0),
+    ("spin_max_rad_per_s", "rad/s", "> 0", lambda a: a > 0),
+    ("power_w", "W", "> 0", lambda a: a > 0),
+    ("voltage_v", "V", "> 0", lambda a: a > 0),
+)
+
+
+def _check_optional(owner: str, obj: object, fields: tuple) -> None:
+    for field, unit, need, ok in fields:
+        value = getattr(obj, field)
+        if value is not None:
+            tr.check_field(owner, field, value, unit, need, ok)
 
 
 def _check_drive(owner: str, tool: RotatingTool) -> None:
     _check_count(owner, "units", tool.units)
-    for field, unit, need, ok in _OPTIONAL:
-        value = getattr(tool, field)
-        if value is not None:
-            tr.check_field(owner, field, value, unit, need, ok)
-    lo, hi = tool.spin_min_rad_per_s, tool.spin_max_rad_per_s
+    _check_optional(owner, tool, _BAND)
+    d = tool.drive
+    if d is None:
+        return
+    where = f"{owner}.drive"
+    _check_optional(where, d, _DRIVE)
+    lo, hi = d.spin_min_rad_per_s, d.spin_max_rad_per_s
     if lo is not None and hi is not None:
         tr.check_field(
-            owner,
+            where,
             "spin_max_rad_per_s",
             hi,
             "rad/s",

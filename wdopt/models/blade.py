@@ -43,6 +43,7 @@ from ._blade_smooth import swept_band_fraction_smooth as swept_band_fraction_smo
 from ._blade_tools import CutoutDisc as CutoutDisc
 from ._blade_tools import RotatingTool as RotatingTool
 from ._blade_tools import TineRotor as TineRotor
+from ._blade_tools import ToolDrive as ToolDrive
 from ._blade_tools import check_disc as check_disc
 from ._blade_tools import check_rotor as check_rotor
 from ._blade_trochoid import advance_per_rev_m as advance_per_rev_m

@@ -12,8 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from matplotlib.figure import Figure
 
-from wdopt.design.solution import Solution
-from wdopt.design.problem import Compiled
+from wdopt.design import Compiled, Outcome, Solution
 
 
 def jsonable(data: Any) -> Any:

@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from wdopt.models import CutoutDisc, Gimbal, PinholeCamera, TineRotor
+from wdopt.models import CutoutDisc, Gimbal, PinholeCamera, TineRotor, ToolDrive
 from wdopt.rigs._read import read
 from wdopt.rigs._rig import Claim, Control, Field, Laser, Platform, Rig, Travel, Vision
 
@@ -86,16 +86,6 @@ def _camera(c: dict[str, Any]) -> PinholeCamera:
     )
 
 
-_DRIVE = (
-    "spin_min_rad_per_s",
-    "spin_max_rad_per_s",
-    "control_width_m",
-    "working_depth_m",
-    "motor_power_w",
-    "motor_voltage_v",
-)
-
-
 def _blade(b: dict[str, Any], f: dict[str, Any], t: dict[str, Any]) -> TineRotor | CutoutDisc:
     common: dict[str, Any] = {
         "radius_m": b["radius_m"],
@@ -103,7 +93,14 @@ def _blade(b: dict[str, Any], f: dict[str, Any], t: dict[str, Any]) -> TineRotor
         "forward_speed_m_per_s": t["speed_m_per_s"],
         "axis_lateral_m": b["axis_lateral_m"],
         "units": b["units"],
-        **{k: b.get(k) for k in _DRIVE},
+        "control_width_m": b.get("control_width_m"),
+        "working_depth_m": b.get("working_depth_m"),
+        "drive": ToolDrive(
+            spin_min_rad_per_s=b.get("spin_min_rad_per_s"),
+            spin_max_rad_per_s=b.get("spin_max_rad_per_s"),
+            power_w=b.get("motor_power_w"),
+            voltage_v=b.get("motor_voltage_v"),
+        ),
     }
     if b["kind"] == "cutout_disc":
         return CutoutDisc(cutout_rad=b["cutout_rad"], **common)

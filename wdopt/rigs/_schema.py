@@ -1,8 +1,8 @@
 """The rig-file schema: every section, key, unit kind, range and default.
 
-The reader (:mod:`wdopt.rigs._read`) checks a TOML file against this table. A key is declared once by its
-stem and quantity; the file may write it in any unit the quantity accepts (``height_mm`` or
-``height_m``), and code sees it under its SI name (``height_m``).
+The reader (:mod:`wdopt.rigs._read`) checks a TOML file against this table. A key is declared
+once by its stem and quantity; the file may write it in any unit the quantity accepts
+(``height_mm`` or ``height_m``), and code sees it under its SI name (``height_m``).
 """
 
 from __future__ import annotations
@@ -228,4 +228,3 @@ SECTIONS: tuple[Section, ...] = (
 )
 
 SECTIONS_BY_NAME = {s.name: s for s in SECTIONS}
-

@@ -118,9 +118,8 @@ class GroundMapper:
     def __init__(self, cam: cm.PinholeCamera, *, capacity: int = 64) -> None:
         self.camera = cam
         self.capacity = capacity
-        cam_arrays = jax.tree.map(lambda x: jnp.asarray(x, dtype=float), cam)
         example = jnp.zeros((capacity, 2), dtype=float)
-        self._params, static = eqx.partition(cam_arrays, eqx.is_array)
+        self._params, static = eqx.partition(cam, eqx.is_array)
 
         def f(params: Any, pixels: jax.Array) -> jax.Array:
             return cm.image_to_ground(eqx.combine(params, static), pixels)
@@ -151,4 +150,4 @@ def _pixel_ground(cam: cm.PinholeCamera) -> jax.Array:
 
 def pixel_ground_grid(cam: cm.PinholeCamera) -> np.ndarray:
     """Return the ground point (H, W, 2) under every pixel centre (NaN above the horizon)."""
-    return np.asarray(_pixel_ground(jax.tree.map(lambda x: jnp.asarray(x, float), cam)))
+    return np.asarray(_pixel_ground(cam))

@@ -44,6 +44,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from wdopt._numeric import scalar
 from wdopt.design.problem import Constraint, Problem, ProblemError, Variable
 from wdopt.design.problems._builder import Builder
 from wdopt.models import blade as bm
@@ -132,7 +133,7 @@ def speed_ratio(rig: Rig, p: Mapping[str, float]) -> float:
     """Return lambda = v / (omega R) of a rig (derived quantity for reports)."""
     b = rig.blade
     assert b is not None
-    return float(p["forward_speed_m_per_s"]) / (float(b.spin_rad_per_s) * float(b.radius_m))
+    return float(p["forward_speed_m_per_s"]) / (scalar(b.spin_rad_per_s) * scalar(b.radius_m))
 
 
 def defaults(rig: Rig, options: Mapping[str, Any]) -> dict[str, float]:
@@ -143,11 +144,11 @@ def defaults(rig: Rig, options: Mapping[str, Any]) -> dict[str, float]:
     spacing = f.plant_spacing_m
     if spacing is None:
         raise ProblemError(f"{rig.name}: the tine-sweep problem needs [field] plant_spacing")
-    width = b.control_width_m if b.control_width_m is not None else 2.0 * float(b.radius_m)
+    width = b.control_width_m if b.control_width_m is not None else 2.0 * scalar(b.radius_m)
     return {
         "forward_speed_m_per_s": float(rig.travel.speed_m_per_s),
         "plant_spacing_m": float(spacing),
-        "control_width_m": float(width),
+        "control_width_m": scalar(width),
         "stem_radius_m": float(f.stem_radius_m or 0.0),
         "stem_position_error_m": 0.010,
         "sharpness_m": 0.004,
