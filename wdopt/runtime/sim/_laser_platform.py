@@ -22,7 +22,7 @@ class SimLaser(SimActuator):
         clock: the injected clock.
         interlock: called at every ``on()``; a refusing :class:`Verdict` keeps the laser off, and
             the refusal is counted (``refused``) with its reason (``refusals``). Replaceable.
-        latency_s: actuation latency, seconds.
+        latency_s: actuation latency, seconds (the interlock is asked when ``on()`` is sent).
 
     Attributes:
         intervals: (t_on, t_off) of every time the laser was on; t_off is inf while it is on.
