@@ -86,6 +86,8 @@ def test_commands_are_acked_and_applied(dev, link):
     assert dev.snapshot().setpoints == {"laser": 1.0, "disc0": 37.5, "shift": -0.02}
     ev, _ = outcome(link, link.command("nozzle", 1.0))
     assert isinstance(ev, Nakked) and ev.reason == "actuator"
+    ev, _ = outcome(link, link.command("disc0", float("nan")))
+    assert isinstance(ev, Nakked) and ev.reason == "value"
     ev, _ = outcome(link, link.request_state())
     assert isinstance(ev, Acked)
     pump(link, lambda _: link.last_state is not None)
@@ -232,3 +234,13 @@ def test_device_never_applies_a_replayed_host_line(dev, link):
     assert link.stats.stale_acks == 1  # s1 was answered again, as the first time
     assert snap.seq_rejected == rejected + 2
     assert snap.applied == applied and snap.setpoints["disc0"] == 2.0
+
+
+def test_a_late_ack_is_taken_after_a_resend(dev, link):
+    armed(link)
+    dev.set_faults(delay_tx_s=0.08)  # longer than the 50 ms ack timeout
+    ev, _ = outcome(link, link.command("disc0", 4.0))
+    assert isinstance(ev, Acked) and ev.tries >= 2 and ev.latency_s >= 0.08
+    pump(link, lambda _: link.stats.stale_acks >= 1)
+    assert link.stats.stale_acks >= 1  # the resend's ACK came for a seq no longer pending
+    assert dev.snapshot().setpoints["disc0"] == 4.0 and link.stats.unacknowledged == 0

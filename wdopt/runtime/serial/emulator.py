@@ -26,6 +26,7 @@ delay outgoing ones; `cut` and `restore` the line; `inject` raw bytes towards th
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import select
@@ -249,8 +250,10 @@ class EmulatedDevice:
         if len(msg.fields) != 2 or msg.fields[0] not in self.safe:
             return "actuator"
         try:
-            float(msg.fields[1])
+            value = float(msg.fields[1])
         except ValueError:
+            return "value"
+        if not math.isfinite(value):
             return "value"
         return "safe" if self._mode == "SAFE" else ""
 
