@@ -1,7 +1,9 @@
-"""Runtime control library: what the robot runs (STYLE.md section 9).
+"""Runtime control library: what the robot runs (STYLE.md section 9), being built for issue 10.
 
 Sensors and actuators are small protocols (:mod:`wdopt.runtime.devices`) with a simulated
 implementation on an injected clock (:mod:`wdopt.runtime.sim`, :mod:`wdopt.runtime.clock`) and
-a hardware one over a serial line; every laser-on passes
-:func:`wdopt.runtime.interlock.laser_may_fire`.
+a hardware one over the serial line to the microcontroller (:mod:`wdopt.runtime.serial`: line
+format, host link, an emulated microcontroller with its watchdog); every laser-on passes
+:func:`wdopt.runtime.interlock.laser_may_fire`. Controllers, the run loop, the run log and
+`wdopt run` follow.
 """
