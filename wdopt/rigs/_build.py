@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from wdopt.models import CutoutDisc, Gimbal, PinholeCamera, TineRotor, ToolDrive
+from wdopt.models.blade import spin_for_plant_spacing
 from wdopt.rigs._read import read
 from wdopt.rigs._rig import Claim, Control, Field, Laser, Platform, Rig, Travel, Vision
 
@@ -37,7 +38,7 @@ def _spin(blade: dict[str, Any], plant_spacing_m: float | None, speed_m_per_s: f
     if blade.get("spin_rad_per_s") is not None:
         return float(blade["spin_rad_per_s"])
     assert plant_spacing_m is not None  # checked by the reader
-    spin = 2.0 * math.pi * speed_m_per_s / (blade.get("tine_count", 1) * plant_spacing_m)
+    spin = float(spin_for_plant_spacing(speed_m_per_s, plant_spacing_m, blade.get("tine_count", 1)))
     lo = blade.get("spin_min_rad_per_s") or 0.0
     hi = blade.get("spin_max_rad_per_s") or math.inf
     return min(max(spin, lo), hi)
