@@ -36,7 +36,7 @@ SPIN = Quantity(
 SPIN_RATE = Quantity(
     "angular acceleration",
     "rad_per_s2",
-    (("rad_per_s2", 1.0), ("deg_per_s2", math.pi / 180.0)),
+    (("rad_per_s2", 1.0), ("deg_per_s2", math.pi / 180.0), ("rpm_per_s", 2.0 * math.pi / 60.0)),
 )
 TIME = Quantity("time", "s", (("s", 1.0), ("ms", 1e-3)))
 DENSITY = Quantity("areal density", "per_m2", (("per_m2", 1.0),))

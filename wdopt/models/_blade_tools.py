@@ -17,12 +17,14 @@ class ToolDrive(eqx.Module):
         spin_min_rad_per_s, spin_max_rad_per_s: the spin range the drive can hold (> 0), or None.
         power_w: rated power (> 0), or None.
         voltage_v: supply voltage (> 0), or None.
+        accel_rad_per_s2: the largest spin change per second the drive can make (> 0), or None.
     """
 
     spin_min_rad_per_s: ArrayLike | None = optional_float_field()
     spin_max_rad_per_s: ArrayLike | None = optional_float_field()
     power_w: ArrayLike | None = optional_float_field()
     voltage_v: ArrayLike | None = optional_float_field()
+    accel_rad_per_s2: ArrayLike | None = optional_float_field()
 
 
 class TineRotor(eqx.Module):

@@ -9,7 +9,18 @@ from typing import Any
 from wdopt.models import CutoutDisc, Gimbal, PinholeCamera, TineRotor, ToolDrive
 from wdopt.models.blade import spin_for_plant_spacing
 from wdopt.rigs._read import read
-from wdopt.rigs._rig import Claim, Control, Field, Laser, Platform, Rig, Travel, Vision
+from wdopt.rigs._rig import (
+    Claim,
+    Control,
+    Field,
+    Hitch,
+    Laser,
+    Platform,
+    Rig,
+    Runtime,
+    Travel,
+    Vision,
+)
 
 
 def _freeze(value: Any) -> Any:
@@ -101,6 +112,7 @@ def _blade(b: dict[str, Any], f: dict[str, Any], t: dict[str, Any]) -> TineRotor
             spin_max_rad_per_s=b.get("spin_max_rad_per_s"),
             power_w=b.get("motor_power_w"),
             voltage_v=b.get("motor_voltage_v"),
+            accel_rad_per_s2=b.get("spin_accel_rad_per_s2"),
         ),
     }
     if b["kind"] == "cutout_disc":
@@ -127,6 +139,13 @@ def _gimbal(g: dict[str, Any]) -> Gimbal:
     )
 
 
+def _hitch(h: dict[str, Any]) -> Hitch:
+    lo, hi = h["travel_m"]
+    return Hitch(
+        travel_m=(lo, hi), speed_m_per_s=h["speed_m_per_s"], safe_position_m=h["safe_position_m"]
+    )
+
+
 def build(source: str, si: dict[str, Any]) -> Rig:
     """Return the rig of a validated SI dict (as :func:`wdopt.rigs.read` returns it)."""
     f, t = si["field"], si["travel"]
@@ -145,6 +164,8 @@ def build(source: str, si: dict[str, Any]) -> Rig:
         laser=Laser(**si["laser"]) if "laser" in si else None,
         platform=Platform(**si["platform"]) if "platform" in si else None,
         vision=Vision(**si["vision"]) if "vision" in si else None,
+        hitch=_hitch(si["hitch"]) if "hitch" in si else None,
+        runtime=Runtime(**si.get("runtime", {})),
         claims=tuple(Claim(**c) for c in si.get("claim", [])),
         si_items=_freeze(si),
     )

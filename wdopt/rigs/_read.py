@@ -169,6 +169,38 @@ def _check_travel(path: str, t: dict[str, Any]) -> None:
             )
 
 
+def _check_hitch(path: str, h: dict[str, Any]) -> None:
+    where = f"{path}: [hitch]"
+    lo, hi = h["travel_m"]
+    if not lo < hi:
+        raise RigError(
+            f"{where} travel must be [min, max] with min < max, got [{_fmt(lo)}, {_fmt(hi)}] m"
+        )
+    if not lo <= h["safe_position_m"] <= hi:
+        raise RigError(
+            f"{where} safe_position ({_fmt(h['safe_position_m'])} m) lies outside the travel "
+            f"[{_fmt(lo)}, {_fmt(hi)}] m"
+        )
+
+
+def _check_runtime(path: str, r: dict[str, Any], blade: dict[str, Any] | None) -> None:
+    where = f"{path}: [runtime]"
+    deadline = r.get("deadline_s")
+    if deadline is not None and deadline > r["tick_s"]:
+        raise RigError(
+            f"{where} deadline ({_fmt(deadline)} s) must not exceed the tick "
+            f"({_fmt(r['tick_s'])} s)"
+        )
+    spin = r.get("tine_safe_spin_rad_per_s")
+    if spin is not None and blade is not None:
+        lo, hi = blade.get("spin_min_rad_per_s"), blade.get("spin_max_rad_per_s")
+        if (lo is not None and spin < lo) or (hi is not None and spin > hi):
+            raise RigError(
+                f"{where} tine_safe_spin ({_fmt(spin)} rad/s) lies outside the [blade] drive's "
+                "spin range"
+            )
+
+
 def _check_claim(path: str, c: dict[str, Any], index: int) -> None:
     where = f"{path}: [[claim]] #{index + 1}"
     unit = c.get("unit")
@@ -193,6 +225,10 @@ def _check(p: str, si: dict[str, Any]) -> None:
         _check_blade(p, si["blade"], f)
     for i, g in enumerate(si.get("gimbal", [])):
         _check_gimbal(p, g, i)
+    if "hitch" in si:
+        _check_hitch(p, si["hitch"])
+    if "runtime" in si:
+        _check_runtime(p, si["runtime"], si.get("blade"))
     for i, c in enumerate(si.get("claim", [])):
         _check_claim(p, c, i)
 

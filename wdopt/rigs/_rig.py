@@ -73,6 +73,50 @@ class Platform(eqx.Module):
     speed_max_m_per_s: float | None = None
 
 
+class Hitch(eqx.Module):
+    """The hitch's lateral shift: travel range (m, + left), top speed, safe (parking) position."""
+
+    travel_m: tuple[float, float]
+    speed_m_per_s: float
+    safe_position_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Runtime:
+    """The runtime controller's timing, fault thresholds and safe states ([runtime], SI).
+
+    Attributes:
+        tick_s: control tick period.
+        deadline_s: a tick whose work takes longer is a fault (default: the tick).
+        frame_max_age_s: a frame older than this when it reaches the controller is late.
+        odometry_stall_s: a moving machine whose encoder stands still this long has stalled.
+        odometry_jump_m: a reading further than this from the predicted distance is a jump.
+        disc_safe: the discs' safe state, ``hold`` (at ``disc_safe_phase_rad``) or ``lift``.
+        disc_safe_phase_rad: the crop-safe disc phase (None: the controller computes the phase
+            with the cut-out facing the row).
+        tine_safe_spin_rad_per_s: the tine motor's safe spin (None: the drive's slowest).
+        gimbal_settle_s: settle time of a gimbal after its servos arrive.
+        gimbal_safe_alpha_rad, gimbal_safe_theta_rad: the gimbals' parking angles.
+    """
+
+    tick_s: float = 0.01
+    deadline_s: float | None = None
+    frame_max_age_s: float = 0.25
+    odometry_stall_s: float = 0.5
+    odometry_jump_m: float = 0.05
+    disc_safe: str = "hold"
+    disc_safe_phase_rad: float | None = None
+    tine_safe_spin_rad_per_s: float | None = None
+    gimbal_settle_s: float = 0.02
+    gimbal_safe_alpha_rad: float = 0.0
+    gimbal_safe_theta_rad: float = 0.0
+
+    @property
+    def tick_deadline_s(self) -> float:
+        """The deadline of one tick's work, seconds."""
+        return self.tick_s if self.deadline_s is None else self.deadline_s
+
+
 @dataclass(frozen=True)
 class Claim:
     """A number the rig's paper states that the rig report recomputes (rig file ``[[claim]]``).
@@ -109,6 +153,8 @@ class Rig(eqx.Module):
     laser: Laser | None = None
     platform: Platform | None = None
     vision: Vision | None = None
+    hitch: Hitch | None = None
+    runtime: Runtime = eqx.field(static=True, default=Runtime())
     claims: tuple[Claim, ...] = eqx.field(static=True, default=())
     name: str = eqx.field(static=True, default="")
     title: str = eqx.field(static=True, default="")

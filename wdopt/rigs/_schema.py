@@ -162,6 +162,7 @@ SECTIONS: tuple[Section, ...] = (
             _opt("spin", SPIN, gt=0.0),
             _opt("spin_min", SPIN, gt=0.0),
             _opt("spin_max", SPIN, gt=0.0),
+            _opt("spin_accel", SPIN_RATE, gt=0.0),  # the drive's acceleration limit
             _opt("working_depth", LENGTH, gt=0.0),
             _opt("motor_power", POWER, gt=0.0),
             _opt("motor_voltage", VOLTAGE, gt=0.0),
@@ -208,6 +209,34 @@ SECTIONS: tuple[Section, ...] = (
             Key("step", LENGTH, gt=0.0),
             _opt("step_time", TIME, gt=0.0),
             _opt("speed_max", SPEED, gt=0.0),
+        ),
+    ),
+    Section(
+        # The hitch's lateral shift that keeps the tools on the rows (Li 2015 sec. 2.2.4 measures
+        # the offset it follows): travel range (+ left), top speed, where it parks when safe.
+        "hitch",
+        (
+            Key("travel", LENGTH, length=2),
+            Key("speed", SPEED, gt=0.0),
+            _opt("safe_position", LENGTH, default=0.0),
+        ),
+    ),
+    Section(
+        # The runtime controller's timing, fault thresholds and each actuator's safe state
+        # (wdopt.runtime): rig data, so a machine changes them in its file. Absent: the defaults.
+        "runtime",
+        (
+            _opt("tick", TIME, default=0.01, gt=0.0, le=1.0),
+            _opt("deadline", TIME, gt=0.0, le=1.0),  # default: the tick
+            _opt("frame_max_age", TIME, default=0.25, gt=0.0),
+            _opt("odometry_stall", TIME, default=0.5, gt=0.0),
+            _opt("odometry_jump", LENGTH, default=0.05, gt=0.0),
+            _opt("disc_safe", kind="str", default="hold", choices=("hold", "lift")),
+            _opt("disc_safe_phase", ANGLE, ge=-6.283185, le=6.283185),
+            _opt("tine_safe_spin", SPIN, gt=0.0),  # default: the drive's slowest spin
+            _opt("gimbal_settle", TIME, default=0.02, ge=0.0),
+            _opt("gimbal_safe_alpha", ANGLE, default=0.0, ge=-1.570796, le=1.570796),
+            _opt("gimbal_safe_theta", ANGLE, default=0.0, ge=-1.570796, le=1.570796),
         ),
     ),
     Section(

@@ -92,7 +92,13 @@ class DiscBlades(Actuator, Protocol):
 
     def command_phase(self, row: int, phase_rad: float) -> Ack: ...
 
+    def lift(self, row: int, lifted: bool) -> Ack:
+        """Lift disc ``row`` out of the soil (True: it cuts nothing) or lower it (False)."""
+        ...
+
     def phase_rad(self, row: int) -> float: ...
+
+    def is_lifted(self, row: int) -> bool: ...
 
 
 @runtime_checkable

@@ -176,7 +176,11 @@ class SimTineMotor(SimActuator):
 
 class SimDiscs(SimActuator):
     """Per-row C-blade discs: each disc's phase moves to its commanded phase along the shorter way
-    at no more than ``spin_max_rad_per_s``. Phases in [0, 2 pi).
+    at no more than ``spin_max_rad_per_s``. Phases in [0, 2 pi). Each disc can be lifted out of
+    the soil (``lift``); a lifted disc cuts nothing, whatever its phase.
+
+    The safe state (``safe_state``) is ``"hold"``: all discs to ``safe_phase_rad``, or ``"lift"``:
+    all discs lifted (the rig's [runtime] disc_safe).
 
     Args:
         clock: the injected clock.
@@ -193,9 +197,13 @@ class SimDiscs(SimActuator):
         units: int,
         spin_max_rad_per_s: float,
         safe_phase_rad: float = 0.0,
+        safe_state: str = "hold",
         latency_s: float = 0.0,
     ) -> None:
         super().__init__(clock, latency_s=latency_s)
+        if safe_state not in ("hold", "lift"):
+            raise ValueError(f"SimDiscs: safe_state must be 'hold' or 'lift', got {safe_state!r}")
+        self.safe_state = safe_state
         if int(units) < 1:
             raise ValueError(f"SimDiscs: units must be >= 1, got {units}")
         self._units = int(units)
@@ -205,20 +213,29 @@ class SimDiscs(SimActuator):
         self.safe_phase = float(safe_phase_rad) % TWO_PI
         self._phase = [self.safe_phase] * self._units
         self._target = list(self._phase)
+        self._lifted = [safe_state == "lift"] * self._units
+        self.lifted_intervals: list[list[tuple[float, float]]] = [
+            [(self._t, math.inf)] if lifted else [] for lifted in self._lifted
+        ]
 
     @classmethod
     def from_rig(
         cls, rig: Rig, clock: Clock, *, spin_max_rad_per_s: float | None = None, **kwargs: Any
     ) -> SimDiscs:
         """The discs of ``rig.blade`` (a CutoutDisc; ``units`` discs); latency from
-        ``rig.control``. Spin limit: the drive's ``spin_max_rad_per_s``, else the argument, else
-        three times the nominal spin (our choice: the rig files give none for Li's discs)."""
+        ``rig.control``, safe state from ``rig.runtime`` (disc_safe, disc_safe_phase; without a
+        phase the discs hold phase 0). Spin limit: the drive's ``spin_max_rad_per_s``, else the
+        argument, else three times the nominal spin (our choice: the rig files give none for Li's
+        discs)."""
         if not isinstance(rig.blade, CutoutDisc):
             raise ValueError(f"SimDiscs.from_rig: rig {rig.name!r} has no cut-out disc blade")
         _, hi = _drive_range(rig.blade)
         if spin_max_rad_per_s is None:
             spin_max_rad_per_s = hi if hi is not None else 3.0 * scalar(rig.blade.spin_rad_per_s)
         kwargs.setdefault("latency_s", _latency_of(rig))
+        kwargs.setdefault("safe_state", rig.runtime.disc_safe)
+        if rig.runtime.disc_safe_phase_rad is not None:
+            kwargs.setdefault("safe_phase_rad", rig.runtime.disc_safe_phase_rad)
         return cls(clock, units=rig.blade.units, spin_max_rad_per_s=spin_max_rad_per_s, **kwargs)
 
     @property
@@ -237,17 +254,42 @@ class SimDiscs(SimActuator):
 
         return self._send("command_phase", (row, phase_rad), apply, value=p)
 
+    def lift(self, row: int, lifted: bool) -> Ack:
+        """Lift disc ``row`` out of the soil (True) or lower it to work (False)."""
+        if not 0 <= row < self._units:
+            return self._refuse("lift", (row, lifted), f"no disc {row}")
+        return self._send("lift", (row, lifted), lambda: self._set_lifted(row, bool(lifted)))
+
     def safe(self) -> Ack:
-        """All discs to the crop-safe phase."""
+        """The safe state: every disc lifted, or held at the crop-safe phase."""
 
         def apply() -> None:
-            self._target = [self.safe_phase] * self._units
+            if self.safe_state == "lift":
+                for i in range(self._units):
+                    self._set_lifted(i, True)
+            else:
+                self._target = [self.safe_phase] * self._units
 
         return self._send("safe", (), apply, value=self.safe_phase)
+
+    def _set_lifted(self, row: int, lifted: bool) -> None:
+        if lifted and not self._lifted[row]:
+            self.lifted_intervals[row].append((self._t, math.inf))
+        elif not lifted and self._lifted[row]:
+            self.lifted_intervals[row][-1] = (self.lifted_intervals[row][-1][0], self._t)
+        self._lifted[row] = lifted
 
     def phase_rad(self, row: int) -> float:
         self._sync()
         return self._phase[row]
+
+    def is_lifted(self, row: int) -> bool:
+        self._sync()
+        return self._lifted[row]
+
+    def was_lifted(self, row: int, t_s: float) -> bool:
+        """Whether disc ``row`` was lifted at clock time ``t_s`` (from the record), for tests."""
+        return any(a <= t_s < b for a, b in self.lifted_intervals[row])
 
     def _integrate(self, t_s: float) -> None:
         reach = self.spin_max * (t_s - self._t)

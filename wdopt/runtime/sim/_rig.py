@@ -24,10 +24,7 @@ if TYPE_CHECKING:
 
     from wdopt.rigs import Rig
 
-# Our choices where the rig files say nothing (issue 10 asks for the safe state as rig data; the
-# rig schema has no such fields yet): see devices_for.
-TINE_ACCEL_RAD_PER_S2 = 2.0
-HITCH_SPEED_M_PER_S = 0.05
+# The odometry's speed jitter: our choice (the rig files give no encoder data).
 ODOMETRY_JITTER_REL = 0.01
 
 
@@ -80,30 +77,56 @@ def devices_for(rig: Rig, clock: Clock, seed: int = 0) -> SimDevices:
     """Return the simulated devices the rig's data calls for, on ``clock``, seeded by ``seed``.
 
     - odometry: always; at the rig's travel speed with 1 % jitter, or following the platform.
-    - ``rig.blade`` a TineRotor: a tine motor on its drive's spin range (2 rad/s^2, safe spin the
-      range's minimum: our choices), latency from ``rig.control``.
-    - ``rig.blade`` a CutoutDisc: ``units`` discs (spin limit from_rig's default, safe phase 0)
-      and a hitch shift of +-half a row spacing at 0.05 m/s (our choices: the rig has no hitch).
-    - each of ``rig.gimbals``: a gimbal (from_rig); with ``rig.laser``, one laser per gimbal behind
-      :func:`_gimbal_interlock`.
+    - ``rig.blade`` a TineRotor: a tine motor on its drive's spin range and acceleration
+      (``[blade] spin_accel``, required), safe spin ``[runtime] tine_safe_spin`` (default the
+      range's minimum), latency from ``rig.control``.
+    - ``rig.blade`` a CutoutDisc: ``units`` discs (spin limit from_rig's default, safe state
+      ``[runtime] disc_safe``).
+    - ``rig.hitch``: the hitch's lateral shift (travel, speed, safe position).
+    - each of ``rig.gimbals``: a gimbal (from_rig, settle time and parking angles from
+      ``[runtime]``); with ``rig.laser``, one laser per gimbal behind :func:`_gimbal_interlock`.
     - ``rig.platform``: a platform; the odometry then reads the platform's motion without jitter.
     """
     blade = rig.blade
     tines = discs = hitch = None
+    latency = 0.0
+    if rig.control is not None and rig.control.actuation_latency_s is not None:
+        latency = float(rig.control.actuation_latency_s)
     if isinstance(blade, TineRotor):
-        tines = SimTineMotor.from_rig(rig, clock, accel_rad_per_s2=TINE_ACCEL_RAD_PER_S2)
+        accel = None if blade.drive is None else blade.drive.accel_rad_per_s2
+        if accel is None:
+            raise ValueError(
+                f"{rig.source}: [blade] spin_accel is required to simulate the tine motor"
+            )
+        tines = SimTineMotor.from_rig(
+            rig,
+            clock,
+            accel_rad_per_s2=scalar(accel),
+            safe_spin_rad_per_s=rig.runtime.tine_safe_spin_rad_per_s,
+        )
     elif isinstance(blade, CutoutDisc):
         discs = SimDiscs.from_rig(rig, clock)
-        half = 0.5 * float(rig.field.row_spacing_m or 2.0 * scalar(blade.radius_m))
+    if rig.hitch is not None:
         hitch = SimHitch(
             clock,
-            speed_max_m_per_s=HITCH_SPEED_M_PER_S,
-            travel_min_m=-half,
-            travel_max_m=half,
-            latency_s=discs.latency_s,
+            speed_max_m_per_s=float(rig.hitch.speed_m_per_s),
+            travel_min_m=float(rig.hitch.travel_m[0]),
+            travel_max_m=float(rig.hitch.travel_m[1]),
+            safe_position_m=float(rig.hitch.safe_position_m),
+            latency_s=latency,
         )
     platform = SimPlatform.from_rig(rig, clock) if rig.platform is not None else None
-    gimbals = tuple(SimGimbal.from_rig(rig, clock, i) for i in range(len(rig.gimbals)))
+    rt = rig.runtime
+    gimbals = tuple(
+        SimGimbal.from_rig(
+            rig,
+            clock,
+            i,
+            settle_s=rt.gimbal_settle_s,
+            safe_angles_rad=(rt.gimbal_safe_alpha_rad, rt.gimbal_safe_theta_rad),
+        )
+        for i in range(len(rig.gimbals))
+    )
     lasers: tuple[SimLaser, ...] = ()
     if rig.laser is not None:
         lasers = tuple(SimLaser(clock, interlock=_gimbal_interlock(g, platform)) for g in gimbals)
