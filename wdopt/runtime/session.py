@@ -1,0 +1,106 @@
+"""Put a run together from a rig: devices, recording, controller, frame source, run loop, log.
+
+What ``wdopt run`` and the closed-loop tests both use, so a test runs what a user runs.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from wdopt.runtime.clock import Clock, VirtualClock
+from wdopt.runtime.events import Events
+from wdopt.runtime.frames import FrameSource
+from wdopt.runtime.log import RunLog
+from wdopt.runtime.recording import inventory, recorded
+from wdopt.runtime.runner import Runner
+
+if TYPE_CHECKING:
+    from wdopt.rigs import Rig
+    from wdopt.runtime.controller import Controller
+
+
+@dataclass
+class Session:
+    """A run ready to go: ``session.runner.run(...)``, then ``session.close()``.
+
+    Attributes:
+        rig, clock, events, source: as given or built.
+        hardware: the devices themselves (simulated or hardware), to inspect in tests.
+        devices: the recorded device set the controller commands.
+        controller, runner: the controller and its run loop.
+        log: the run log, or None.
+    """
+
+    rig: Rig
+    clock: Clock
+    events: Events
+    hardware: Any
+    devices: Any
+    controller: Controller
+    runner: Runner
+    source: FrameSource | None
+    log: RunLog | None
+
+    def close(self) -> None:
+        if self.source is not None:
+            self.source.close()
+        if self.log is not None:
+            self.log.close()
+
+
+def open_session(
+    rig: Rig,
+    *,
+    source: FrameSource | None,
+    devices: Any = None,
+    clock: Clock | None = None,
+    log_path: str | Path | None = None,
+    seed: int = 0,
+    options: dict[str, Any] | None = None,
+    timer: Callable[[], float] = time.perf_counter,
+    source_name: str = "",
+    **runner_options: Any,
+) -> Session:
+    """Build a run of ``rig``'s controller.
+
+    Args:
+        rig: the rig.
+        source: the frame source (None: run without frames).
+        devices: the devices (default: the rig's simulated ones,
+            :func:`wdopt.runtime.sim.devices_for`
+            on ``clock`` with ``seed``).
+        clock: the clock (default: a virtual clock at 0).
+        log_path: where to write the run log (None: no log).
+        seed: the simulation's seed (logged).
+        options: keyword options of the controller (JSON-able: they are logged for replay).
+        timer: the run loop's wall-clock timer.
+        source_name: how the source was named (logged).
+        runner_options: further :class:`~wdopt.runtime.runner.Runner` options.
+    """
+    from wdopt.runtime.controllers import controller_for
+
+    clock = VirtualClock() if clock is None else clock
+    if devices is None:
+        from wdopt.runtime.sim import devices_for
+
+        devices = devices_for(rig, clock, seed)
+    log = None if log_path is None else RunLog(log_path)
+    events = Events(log)
+    options = dict(options or {})
+    events.write(
+        "start",
+        t_s=clock.now_s(),
+        rig=str(rig.source),
+        inventory=inventory(devices),
+        options=options,
+        seed=seed,
+        source=source_name,
+    )
+    rec = recorded(devices, events, clock)
+    controller = controller_for(rig, rec, events, **options)
+    runner = Runner(rig, controller, rec, source, clock, events, timer=timer, **runner_options)
+    return Session(rig, clock, events, devices, rec, controller, runner, source, log)
