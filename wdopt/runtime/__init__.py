@@ -4,6 +4,8 @@ Sensors and actuators are small protocols (:mod:`wdopt.runtime.devices`) with a 
 implementation on an injected clock (:mod:`wdopt.runtime.sim`, :mod:`wdopt.runtime.clock`) and
 a hardware one over the serial line to the microcontroller (:mod:`wdopt.runtime.serial`: line
 format, host link, an emulated microcontroller with its watchdog); every laser-on passes
-:func:`wdopt.runtime.interlock.laser_may_fire`. Controllers, the run loop, the run log and
-`wdopt run` follow.
+:func:`wdopt.runtime.interlock.laser_may_fire`. Camera frames arrive through one protocol
+(:mod:`wdopt.runtime.frames`) from a simulated camera over a field layout
+(:mod:`wdopt.runtime.field`), recorded folders, video files or cameras
+(:mod:`wdopt.runtime.sources`). Controllers, the run loop, the run log and `wdopt run` follow.
 """
