@@ -1,10 +1,13 @@
-"""What a controller reads from a camera: a :class:`Frame`, from a :class:`FrameSource`.
+"""Camera frames as a controller receives them: one :class:`Frame` type and the :class:`FrameSource`
+protocol every source implements.
 
-Sources (:mod:`wdopt.runtime.sources`): a simulated camera rendering a field layout through the
-camera model, a folder of recorded images with their timestamps, a video file or a camera (OpenCV
-``VideoCapture``). A source never raises on a bad frame: it returns a Frame without an image and
-says why (``fault``); the run loop's frame check (:mod:`wdopt.runtime.health`) judges the rest
-(corrupt, black, late, duplicated frames).
+A controller polls ``source.read(t_s, distance_m)`` once a tick and gets the newest frame that
+arrived since the last poll, or None when nothing new is due. A source never raises on a bad
+frame: a frame it could not get has ``image=None`` and says why in ``fault``; a frame it got but
+that is damaged (wrong size or type, black) comes as it is, for the controller's checks
+(:func:`wdopt.vision.ops.check_frame` and the camera's size) to catch. Implementations: simulated
+(:class:`~wdopt.runtime.sources.SimCamera`), recorded folders, video files and cameras
+(:mod:`wdopt.runtime.sources`).
 """
 
 from __future__ import annotations
@@ -17,15 +20,16 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Frame:
-    """One camera frame.
+    """One frame from a source.
 
     Attributes:
-        image: BGR uint8 (H, W, 3), or None when the source failed.
+        image: BGR uint8 image (H, W, 3); None when the source failed to get it (see ``fault``).
+            A damaged image (another shape or dtype) is passed on as it is.
         t_s: capture time on the runtime clock, seconds.
-        index: the source's frame counter.
-        distance_m: odometry distance at capture when the source knows it, metres.
-        fault: "" or why there is no usable image ("missing", "unreadable: ...").
-        name: file name, ``camera:0``, ``sim:12``.
+        index: the source's frame counter (captures, so a gap means frames were dropped).
+        distance_m: the odometry distance at capture, metres, when the source knows it.
+        fault: "" or why there is no usable image ("missing", "unreadable: <file>", ...).
+        name: where it came from: a file name, "camera:0", "sim:12".
     """
 
     image: np.ndarray | None
@@ -38,12 +42,14 @@ class Frame:
 
 @runtime_checkable
 class FrameSource(Protocol):
-    """Where frames come from."""
+    """Something that delivers camera frames on the runtime clock."""
 
     def read(self, t_s: float, distance_m: float) -> Frame | None:
-        """Return the newest frame captured at or before ``t_s`` not returned yet, or None when
-        no new frame is due (not a fault). ``distance_m``: the odometry now (simulated sources
-        render at it; real ones ignore it)."""
+        """Return the newest frame captured at or before t_s that was not returned yet, or None
+        when no new frame is due (not a fault). distance_m: the odometry now (sim sources render
+        at it; real sources ignore it)."""
         ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Release the device or files; further reads return None."""
+        ...
