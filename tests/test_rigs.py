@@ -112,6 +112,15 @@ BAD_FILES = [
     ("tine key on a disc", ("cutout_deg = 90.0", "cutout_deg = 90.0\ntine_count = 3"),
      r"\[blade\] tine_count/tine_width belong to kind = 'tines'"),
     ("invalid TOML", ("[travel]", "[travel"), r"bad\.toml: not valid TOML"),
+    ("hitch travel reversed", ("travel_mm = [-250.0, 250.0]", "travel_mm = [250.0, -250.0]"),
+     r"\[hitch\] travel must be \[min, max\] with min < max, got \[0\.25, -0\.25\] m"),
+    ("hitch parks outside its travel", ("safe_position_mm = 0.0", "safe_position_mm = 300.0"),
+     r"\[hitch\] safe_position \(0\.3 m\) lies outside the travel \[-0\.25, 0\.25\] m"),
+    ("deadline over the tick", ("tick_ms = 10.0", "tick_ms = 10.0\ndeadline_ms = 20"),
+     r"\[runtime\] deadline \(0\.02 s\) must not exceed the tick \(0\.01 s\)"),
+    ("unknown disc safe state", ('disc_safe = "lift"', 'disc_safe = "spin"'),
+     r"\[runtime\] disc_safe must be one of \['hold', 'lift'\], got 'spin'"),
+    ("zero tick", ("tick_ms = 10.0", "tick_ms = 0"), r"\[runtime\] tick_ms must be > 0 ms, got 0"),
 ]  # fmt: skip
 
 
@@ -157,3 +166,30 @@ def test_missing_file_and_directory(tmp_path):
     binary.write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(rigs.RigError, match=r"bin\.toml: (not valid TOML|cannot read)"):
         rigs.load(binary)
+
+
+def test_runtime_data_in_si_and_defaults_without_a_runtime_section(tmp_path):
+    li = rigs.load(LI)
+    assert li.runtime.tick_s == pytest.approx(0.01)
+    assert li.runtime.disc_safe == "lift"
+    assert li.hitch is not None and li.hitch.travel_m == pytest.approx((-0.25, 0.25))
+    assert li.hitch.speed_m_per_s == pytest.approx(0.05)
+    zhang = rigs.load(ZHANG)
+    assert zhang.runtime.tine_safe_spin_rad_per_s == pytest.approx(math.pi)  # 30 rpm
+    assert float(zhang.blade.drive.accel_rad_per_s2) == pytest.approx(2.0, rel=1e-3)
+    text = LI.read_text()
+    bare = text[: text.index("[runtime]")] + text[text.index("[vision]") :]
+    r = rigs.load(_write(tmp_path, bare)).runtime
+    assert (r.tick_s, r.tick_deadline_s, r.disc_safe, r.frame_max_age_s) == (
+        0.01,
+        0.01,
+        "hold",
+        0.25,
+    )
+
+
+def test_tine_safe_spin_must_lie_in_the_drive_range(tmp_path):
+    text = (ZHANG).read_text()
+    bad = text.replace("tine_safe_spin_rpm = 30.0", "tine_safe_spin_rpm = 50.0")
+    with pytest.raises(rigs.RigError, match=r"tine_safe_spin \(5\.23599 rad/s\) lies outside"):
+        rigs.load(_write(tmp_path, bad))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import demo, detect, optimise, plan, rig
+from . import demo, detect, optimise, plan, rig, run
 
 _EPILOG = (
     "Compiled JAX programs are cached in $WDOPT_CACHE_DIR/jax (default "
@@ -40,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_detect(sub)
     _add_optimise(sub)
     _add_demo(sub)
+    _add_run(sub)
     return parser
 
 
@@ -157,3 +158,40 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
         "--no-design", action="store_true", help="skip the design problems (rig reports only)"
     )
     p.set_defaults(func=demo.run)
+
+
+def positive_float(text: str) -> float:
+    """Parse a finite number > 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0.0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run a rig's controller (simulated or on hardware)")
+    p.add_argument("--rig", required=True, help="rig TOML file")
+    p.add_argument(
+        "--source",
+        default="sim",
+        metavar="SRC",
+        help="frames from sim[:SEED] (a simulated field), folder:DIR (images + timestamps.csv), "
+        "video:FILE or camera:N (default: sim)",
+    )
+    p.add_argument("--serial", metavar="PORT", help="drive the microcontroller on this port")
+    stop = p.add_mutually_exclusive_group()
+    stop.add_argument("--duration", type=positive_float, metavar="S", help="seconds to run")
+    stop.add_argument("--distance", type=positive_float, metavar="M", help="metres to travel")
+    p.add_argument("--log", metavar="FILE", help="write the run log (JSON lines) here")
+    p.add_argument("--realtime", action="store_true", help="pace a simulation to the wall clock")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.set_defaults(func=run.run)
+    r = sub.add_parser("replay", help="run a run log again through the same controller")
+    r.add_argument("log", help="run log written by wdopt run --log")
+    r.add_argument("--rig", help="rig file (default: the one the log names)")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=run.replay)
