@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         stats = session.runner.run(
             duration_s=duration, distance_m=args.distance, on_status=status,
-            until=getattr(source, "exhausted", None),
+            until=(lambda: source.is_exhausted) if hasattr(source, "is_exhausted") else None,
         )  # fmt: skip
     except KeyboardInterrupt:
         stats = session.runner.stats

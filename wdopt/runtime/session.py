@@ -52,6 +52,24 @@ class Session:
             self.log.close()
 
 
+class AtTrueDistance:
+    """A simulated camera over a simulated machine: it sees the real field, so it is given the
+    machine's true distance (the simulated encoder's ``true_distance_m``), not the odometry
+    reading the controller gets, which may be faulty by design."""
+
+    def __init__(self, camera: FrameSource, truth: Callable[[], float]) -> None:
+        self.camera, self.truth = camera, truth
+
+    def read(self, t_s: float, distance_m: float) -> Any:
+        return self.camera.read(t_s, self.truth())
+
+    def close(self) -> None:
+        self.camera.close()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.camera, name)
+
+
 def open_session(
     rig: Rig,
     *,
@@ -88,6 +106,12 @@ def open_session(
         from wdopt.runtime.sim import devices_for
 
         devices = devices_for(rig, clock, seed)
+    truth = getattr(devices.odometry, "true_distance_m", None)
+    if source is not None and truth is not None:
+        from wdopt.runtime.sources import SimCamera
+
+        if isinstance(source, SimCamera):
+            source = AtTrueDistance(source, truth)
     log = None if log_path is None else RunLog(log_path)
     events = Events(log)
     options = dict(options or {})
