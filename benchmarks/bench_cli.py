@@ -29,6 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 XIONG = "rigs/xiong2017_laser.toml"
 LI = "rigs/li2015_intrarow.toml"
+ZHANG = "rigs/zhang2025_corn.toml"
 
 # name -> (arguments, target for the warm run in seconds)
 COMMANDS: dict[str, tuple[list[str], float | None]] = {
@@ -42,6 +43,11 @@ COMMANDS: dict[str, tuple[list[str], float | None]] = {
         2.0,
     ),
     "optimise --list": (["optimise", LI, "--list"], None),
+    # Issue 10: controller start-up (imports, rig, pipeline, AOT compile of the control laws) and
+    # a short simulated run; target 5 s warm.
+    "run li2015 (0.3 s sim)": (["run", "--rig", LI, "--duration", "0.3", "--quiet"], 5.0),
+    "run xiong2017 (0.3 s sim)": (["run", "--rig", XIONG, "--duration", "0.3", "--quiet"], 5.0),
+    "run zhang2025 (0.3 s sim)": (["run", "--rig", ZHANG, "--duration", "0.3", "--quiet"], 5.0),
 }
 
 
