@@ -2,8 +2,9 @@
 
 Sensors and actuators are small protocols (:mod:`wdopt.runtime.devices`) with a simulated
 implementation on an injected clock (:mod:`wdopt.runtime.sim`, :mod:`wdopt.runtime.clock`) and
-a hardware one over the serial line to the microcontroller (:mod:`wdopt.runtime.serial`: line
-format, host link, an emulated microcontroller with its watchdog); every laser-on passes
+a hardware one over the serial line to the microcontroller (:mod:`wdopt.runtime.hardware`, on
+:mod:`wdopt.runtime.serial`: line format, host link, an emulated microcontroller with its
+watchdog); every laser-on passes
 :func:`wdopt.runtime.interlock.laser_may_fire`. Controllers, the run loop, the run log and
 `wdopt run` follow.
 """

@@ -21,9 +21,10 @@ MAX_LINE = 128
 
 SEQ_MOD = 65536
 
-KINDS = frozenset({"HB", "ACK", "NAK", "CMD", "ARM", "GET", "STATE", "SAFE"})
+KINDS = frozenset({"HB", "ACK", "NAK", "CMD", "ARM", "GET", "STATE", "SAFE", "ODO", "BOOT"})
 """HB heartbeat, ACK/NAK acknowledgement of a seq, CMD set-point, ARM leave the safe state,
-GET ask for the state, STATE the state, SAFE the device entered its safe state."""
+GET ask for the state, STATE the state, SAFE the device entered its safe state, ODO an encoder
+reading (distance, speed), BOOT the device (re)booted, with its boot epoch."""
 
 _FORBIDDEN = frozenset(b"$*,\r\n")
 

@@ -3,8 +3,8 @@
 It listens on the master side of a pseudo-terminal pair (`os.openpty`); the host opens `port`
 (the slave's name) with pyserial. A thread reads lines, acknowledges every CMD, ARM and GET by seq
 (a resent seq is answered again and never applied twice; a replayed one is dropped; a set-point
-older than the one in force is refused), answers every heartbeat with its own carrying its mode,
-and keeps the actuators' set-points.
+older than the one in force is refused), answers every heartbeat with its own carrying its mode
+and boot epoch, and keeps the actuators' set-points.
 
 **Watchdog.** When no valid line (heartbeat or command) has come for ``watchdog_s`` the device
 goes to its safe state: every actuator at its declared safe value (the laser off), a SAFE line
@@ -20,6 +20,21 @@ crop spacing, so blades stuck in a cutting state reach at most the next crop's a
 0.64 s) is off within 0.30 s of the last heartbeat, well inside one dwell, so a lost link cannot
 give a second full dose or a dose off target.
 
+**Boot.** It announces each boot with ``BOOT,<epoch>`` (``boot_epoch``, one more at every
+`reboot`) and carries the epoch in every heartbeat answer, ``HB,<mode>,<epoch>``, so a host that
+missed the BOOT still resynchronises (`wdopt.runtime.serial.link`). `reboot` is what a reset
+of the microcontroller does: seq from 0, every set-point safe, nothing remembered of the host.
+
+**Encoder and platform.** With ``speed_m_per_s`` (a function of the seconds since the device was
+made) or ``platform_speed_m_per_s`` it sends ``ODO,<distance_m>,<speed_m_per_s>`` every
+``odometry_period_s``: the distance integrates the speed function plus the platform's motion, and
+restarts at 0 on a reboot. With ``platform_speed_m_per_s`` a ``platform_step`` set-point of
+L > 0 moves the platform L metres forward at that speed and stops it there (a new step while it
+moves is refused, NAK ``busy``), 0 stops it where it is, and so does the safe state.
+
+**State.** A GET is answered with its ACK and then the set-points in one or more ``STATE`` lines
+(as many as keep each line within `MAX_LINE`), each ``STATE,<mode>,<name>=<value>...``.
+
 **Fault knobs** (`Faults`, seeded): drop incoming lines, drop, corrupt or duplicate outgoing ones,
 delay outgoing ones; `cut` and `restore` the line; `inject` raw bytes towards the host.
 """
@@ -33,13 +48,19 @@ import select
 import threading
 import time
 import tty
+from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ._frame import SEQ_MOD, FrameError, LineBuffer, Message, decode, encode, seq_newer
+from ._frame import MAX_LINE, SEQ_MOD, FrameError, LineBuffer, Message, decode, encode, seq_newer
 
 HEARTBEAT_PERIOD_S = 0.05
 WATCHDOG_S = 0.25
+ODOMETRY_PERIOD_S = 0.01
+PLATFORM_STEP = "platform_step"
+"""The set-point of the stop-and-go platform: a step length, metres (0: stop)."""
 _ANSWERED_KEPT = 64
+_RECENT_KEPT = 256
 
 
 @dataclass
@@ -72,40 +93,71 @@ class Snapshot:
     corrupt: int
     applied: int
     seq_rejected: int
+    boot_epoch: int = 0
+    distance_m: float = 0.0
+    platform_moving: bool = False
+    recent: tuple[tuple[str, float], ...] = ()
+    """The last set-points applied, (name, value), oldest first (at most 256)."""
 
 
 @dataclass
 class EmulatedDevice:
-    """The device. ``safe`` maps each actuator to its safe value (the rig's safe state)."""
+    """The device. ``safe`` maps each actuator to its safe value (the rig's safe state).
+
+    ``speed_m_per_s``, ``platform_speed_m_per_s`` and ``odometry_period_s``: the encoder stream
+    and the platform (module docstring); ``boot_epoch``: the epoch of the first boot.
+    """
 
     safe: dict[str, float]
     watchdog_s: float = WATCHDOG_S
     tick_s: float = 0.001
     faults: Faults = field(default_factory=Faults)
+    speed_m_per_s: Callable[[float], float] | None = None
+    platform_speed_m_per_s: float | None = None
+    odometry_period_s: float = ODOMETRY_PERIOD_S
+    boot_epoch: int = 1
 
     def __post_init__(self) -> None:
+        p = self.platform_speed_m_per_s
+        if p is not None and not (math.isfinite(p) and p > 0.0):
+            raise ValueError(f"EmulatedDevice: platform_speed_m_per_s must be > 0 m/s, got {p}")
+        if not self.odometry_period_s > 0.0:
+            raise ValueError(
+                f"EmulatedDevice: odometry_period_s must be > 0 s, got {self.odometry_period_s}"
+            )
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no line discipline, before the host opens it
         self.port = os.ttyname(self._slave)
         self._lock = threading.Lock()
         self._rng = random.Random(self.faults.seed)
+        self._seq_rejected = 0
+        self._corrupt = 0
+        self._applied = 0
+        self._cut = False
+        self._delayed: list[tuple[float, bytes]] = []
+        self._recent: deque[tuple[str, float]] = deque(maxlen=_RECENT_KEPT)
+        self._t0 = time.monotonic()
+        self._boot(self._t0)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="emulated-mcu", daemon=True)
+        self._thread.start()
+
+    def _boot(self, now: float) -> None:
+        """The state at power-on: seq 0, safe set-points, nothing known of the host; BOOT sent."""
         self._setpoints = dict(self.safe)
         self._mode = "SAFE"
         self._seq = 0
         self._host_seq: int | None = None
         self._answered: dict[int, tuple[str, tuple[str, ...]]] = {}  # seq -> ACK/NAK sent
-        self._seq_rejected = 0
         self._actuator_seq: dict[str, int] = {}
         self._last_rx_s: float | None = None
-        self._safe_since_s: float | None = time.monotonic()
-        self._corrupt = 0
-        self._applied = 0
-        self._cut = False
-        self._delayed: list[tuple[float, bytes]] = []
+        self._safe_since_s: float | None = now
         self._lines = LineBuffer()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="emulated-mcu", daemon=True)
-        self._thread.start()
+        self._distance_m = 0.0
+        self._step_left_m = 0.0
+        self._last_tick_s = now
+        self._last_odo_s = now
+        self._send("BOOT", (str(self.boot_epoch),))
 
     # --- test controls ---------------------------------------------------------------------
     def snapshot(self) -> Snapshot:
@@ -118,7 +170,19 @@ class EmulatedDevice:
                 self._corrupt,
                 self._applied,
                 self._seq_rejected,
+                self.boot_epoch,
+                self._distance_m,
+                self._step_left_m > 0.0,
+                tuple(self._recent),
             )
+
+    def reboot(self) -> None:
+        """Reset the microcontroller: lines not yet sent are lost, the boot epoch grows by one,
+        and it boots as at power-on (safe, seq from 0, BOOT sent)."""
+        with self._lock:
+            self._delayed.clear()
+            self.boot_epoch += 1
+            self._boot(time.monotonic())
 
     def set_faults(self, **changes: float | int | str | None) -> None:
         """Change `Faults` knobs while the device runs (``drop_next_rx=1, only_kind="CMD"``)."""
@@ -189,6 +253,7 @@ class EmulatedDevice:
 
     def _enter_safe(self, reason: str, now: float) -> None:
         self._setpoints = dict(self.safe)
+        self._step_left_m = 0.0
         self._mode = "SAFE"
         self._safe_since_s = now
         self._send("SAFE", (reason,))
@@ -218,7 +283,7 @@ class EmulatedDevice:
             self._host_seq = msg.seq
         self._last_rx_s = now
         if msg.kind == "HB":
-            self._send("HB", (self._mode,))
+            self._send("HB", (self._mode, str(self.boot_epoch)))
             return
         ack = str(msg.seq)
         if msg.kind == "ARM":
@@ -226,8 +291,7 @@ class EmulatedDevice:
             self._safe_since_s = None
         elif msg.kind == "GET":
             self._answer(msg.seq, "ACK", (ack,))
-            vals = tuple(f"{k}={v:g}" for k, v in sorted(self._setpoints.items()))
-            self._send("STATE", (self._mode, *vals))
+            self._send_state()
             return
         elif msg.kind == "CMD":
             reason = self._refuse(msg)
@@ -238,8 +302,15 @@ class EmulatedDevice:
             if not seq_newer(msg.seq, self._actuator_seq.get(name)):
                 self._answer(msg.seq, "NAK", (ack, "seq"))  # a newer set-point is in force
                 return
+            value = float(msg.fields[1])
+            if name == PLATFORM_STEP and self.platform_speed_m_per_s is not None:
+                if value > 0.0 and self._step_left_m > 0.0:
+                    self._answer(msg.seq, "NAK", (ack, "busy"))
+                    return
+                self._step_left_m = value
             self._actuator_seq[name] = msg.seq
-            self._setpoints[name] = float(msg.fields[1])
+            self._setpoints[name] = value
+            self._recent.append((name, value))
             self._applied += 1
         else:
             self._answer(msg.seq, "NAK", (ack, "kind"))
@@ -253,9 +324,40 @@ class EmulatedDevice:
             value = float(msg.fields[1])
         except ValueError:
             return "value"
-        if not math.isfinite(value):
+        if not math.isfinite(value) or (msg.fields[0] == PLATFORM_STEP and value < 0.0):
             return "value"
         return "safe" if self._mode == "SAFE" else ""
+
+    def _send_state(self) -> None:
+        """The set-points in as few STATE lines as keep each within `MAX_LINE`."""
+        head = f"${SEQ_MOD - 1},STATE,{self._mode}"  # the longest seq
+        fields: list[str] = []
+        size = len(head) + len("*XX\n")
+        for k, v in sorted(self._setpoints.items()):
+            item = f"{k}={v!r}"
+            if fields and size + 1 + len(item) > MAX_LINE:
+                self._send("STATE", (self._mode, *fields))
+                fields, size = [], len(head) + len("*XX\n")
+            fields.append(item)
+            size += 1 + len(item)
+        self._send("STATE", (self._mode, *fields))
+
+    def _move(self, now: float) -> None:
+        """Integrate the encoder and the platform to ``now``; send ODO when one is due."""
+        dt, self._last_tick_s = now - self._last_tick_s, now
+        v_ground = 0.0 if self.speed_m_per_s is None else float(self.speed_m_per_s(now - self._t0))
+        v_platform = 0.0
+        if self._step_left_m > 0.0 and self.platform_speed_m_per_s is not None:
+            ds = min(self.platform_speed_m_per_s * dt, self._step_left_m)
+            self._step_left_m -= ds
+            self._distance_m += ds
+            v_platform = self.platform_speed_m_per_s if self._step_left_m > 0.0 else 0.0
+        self._distance_m += v_ground * dt
+        if self.speed_m_per_s is None and self.platform_speed_m_per_s is None:
+            return
+        if now - self._last_odo_s >= self.odometry_period_s:
+            self._last_odo_s = now
+            self._send("ODO", (f"{self._distance_m:.6f}", f"{v_ground + v_platform:.6f}"))
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -280,4 +382,5 @@ class EmulatedDevice:
                 last = self._last_rx_s
                 if self._mode == "RUN" and (last is None or now - last > self.watchdog_s):
                     self._enter_safe("watchdog", now)
+                self._move(now)
                 self._flush(now)

@@ -7,6 +7,19 @@ heartbeat of its own that carries its mode (``RUN`` or ``SAFE``). Every line the
 carry a seq newer than the last one accepted (wrapping): a duplicate, replayed or out-of-order
 seq is rejected and counted, as is every corrupt line.
 
+**Boot epoch.** A device that reboots numbers its lines from 0 again, which the seq check would
+reject as old until the count caught up. So it announces each boot with ``BOOT,<epoch>``, its boot
+counter (it only grows), and carries the epoch in every heartbeat (``HB,<mode>,<epoch>``), so a
+lost BOOT costs one heartbeat. A BOOT, or a heartbeat, whose epoch is newer than the one the link
+knows is taken whatever its seq, and the seq check continues from there (`Booted`); a line of an
+older epoch is a replay and rejected. Before the link knows an epoch, a heartbeat teaches it one
+and a BOOT is a first boot (``Booted.reboot`` False). When a known epoch is replaced (a reboot)
+every command still waiting for its acknowledgement is reported `Unacknowledged` and no longer
+resent (the device that was to answer it is gone, and an ARM meant for it must not arm the new
+boot), the device's mode is ``SAFE`` (or what the heartbeat says) and the link counts a fault.
+
+``ODO,<distance_m>,<speed_m_per_s>`` lines are the device's encoder (`OdometryReport`).
+
 Nothing blocks: `SerialLink.poll` reads what has arrived, sends what is due and returns what
 happened as values (`LinkEvent`). Time comes from an injected clock with ``now_s()``.
 
@@ -63,6 +76,24 @@ class SafeEntered:
 
 
 @dataclass(frozen=True)
+class OdometryReport:
+    """An encoder reading the device sent; ``t_s`` is the host clock when it arrived."""
+
+    t_s: float
+    distance_m: float
+    speed_m_per_s: float
+
+
+@dataclass(frozen=True)
+class Booted:
+    """The device announced a new boot epoch; its set-points are its safe values and it is in
+    the safe state. ``reboot``: a known epoch was replaced (False at first contact)."""
+
+    epoch: int
+    reboot: bool
+
+
+@dataclass(frozen=True)
 class LineRejected:
     error: FrameError
 
@@ -72,7 +103,7 @@ class SeqRejected:
     seq: int
     last_seq: int
     why: str
-    """``duplicate`` or ``old`` (replayed or out of order)."""
+    """``duplicate``, ``old`` (replayed or out of order) or ``epoch`` (a line of an older boot)."""
 
 
 @dataclass(frozen=True)
@@ -86,6 +117,8 @@ LinkEvent = (
     | Unacknowledged
     | StateReport
     | SafeEntered
+    | OdometryReport
+    | Booted
     | LineRejected
     | SeqRejected
     | WriteFailed
@@ -104,6 +137,8 @@ class LinkStats:
     seq_rejected: int = 0
     stale_acks: int = 0
     write_faults: int = 0
+    odometry: int = 0
+    boots: int = 0
 
 
 @dataclass
@@ -114,6 +149,13 @@ class _Pending:
     first_s: float
     last_s: float
     tries: int = 1
+
+
+def _epoch_of(msg: Message) -> int | None:
+    """The boot epoch a BOOT (first field) or heartbeat (second field) carries, or None."""
+    i = 0 if msg.kind == "BOOT" else 1
+    raw = msg.fields[i] if len(msg.fields) > i else ""
+    return int(raw) if raw.isdigit() else None
 
 
 @dataclass
@@ -132,6 +174,9 @@ class SerialLink:
     device_mode: str | None = field(default=None, init=False)
     """``RUN`` or ``SAFE`` as the device last said; None before it said anything."""
     last_state: StateReport | None = field(default=None, init=False)
+    last_odometry: OdometryReport | None = field(default=None, init=False)
+    boot_epoch: int | None = field(default=None, init=False)
+    """The device's boot epoch (BOOT or heartbeat); None before one came."""
 
     def __post_init__(self) -> None:
         # timeout=0: reads return what is there; write_timeout=0: a write never waits.
@@ -195,7 +240,43 @@ class SerialLink:
     def _fault(self) -> None:
         self._last_fault_s = self.clock.now_s()
 
+    def _epoch(self, msg: Message, now: float) -> bool:
+        """Check the boot epoch of a BOOT or heartbeat line (module docstring); True when the line
+        was handled here (a new boot, or rejected), False when the seq check takes it on."""
+        epoch = _epoch_of(msg)
+        if epoch is None:
+            if msg.kind == "HB":
+                return False  # a heartbeat without an epoch
+            self.stats.corrupt += 1
+            self._fault()
+            detail = f"BOOT without an integer epoch: {msg.fields}"
+            self._events.append(LineRejected(FrameError("malformed", detail)))
+            return True
+        known = self.boot_epoch
+        if known is not None and epoch < known:
+            self.stats.seq_rejected += 1
+            self._fault()
+            self._events.append(SeqRejected(msg.seq, self._rx_seq or 0, "epoch"))
+            return True
+        if (known is None and msg.kind == "HB") or epoch == known:
+            return False  # the seq check takes it on (a first heartbeat then teaches the epoch)
+        self.boot_epoch = epoch
+        self._rx_seq = msg.seq
+        self._last_rx_s = now
+        self.device_mode = msg.fields[0] if msg.kind == "HB" else "SAFE"
+        self.stats.boots += 1
+        if known is not None:
+            self._fault()
+            for seq, p in self._pending.items():
+                self.stats.unacknowledged += 1
+                self._events.append(Unacknowledged(seq, p.kind, p.fields, p.tries))
+            self._pending.clear()
+        self._events.append(Booted(epoch, known is not None))
+        return True
+
     def _handle(self, msg: Message, now: float) -> None:
+        if msg.kind in ("BOOT", "HB") and self._epoch(msg, now):
+            return
         if not seq_newer(msg.seq, self._rx_seq):
             assert self._rx_seq is not None
             why = "duplicate" if msg.seq == self._rx_seq else "old"
@@ -221,6 +302,8 @@ class SerialLink:
                 self._events.append(Nakked(acked, p.kind, reason))
         elif msg.kind == "HB":
             self.device_mode = msg.fields[0] if msg.fields else None
+            if self.boot_epoch is None:
+                self.boot_epoch = _epoch_of(msg)
         elif msg.kind == "STATE":
             values: dict[str, float] = {}
             for f in msg.fields[1:]:
@@ -235,6 +318,14 @@ class SerialLink:
         elif msg.kind == "SAFE":
             self.device_mode = "SAFE"
             self._events.append(SafeEntered(msg.fields[0] if msg.fields else ""))
+        elif msg.kind == "ODO":
+            try:
+                dist, speed = float(msg.fields[0]), float(msg.fields[1])
+            except (IndexError, ValueError):
+                dist = speed = float("nan")  # a reading the host cannot parse: not ok downstream
+            self.stats.odometry += 1
+            self.last_odometry = OdometryReport(now, dist, speed)
+            self._events.append(self.last_odometry)
 
     def poll(self) -> list[LinkEvent]:
         """Read what has arrived, resend what timed out, send a heartbeat if due; what happened."""

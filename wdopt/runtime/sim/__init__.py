@@ -7,6 +7,7 @@ every command with its time, and can be told to fail (STYLE.md section 9).
 from wdopt.runtime.sim._base import CommandRecord as CommandRecord
 from wdopt.runtime.sim._base import SimActuator as SimActuator
 from wdopt.runtime.sim._gimbal import SimGimbal as SimGimbal
+from wdopt.runtime.sim._gimbal import quantise_angles as quantise_angles
 from wdopt.runtime.sim._laser_platform import SimLaser as SimLaser
 from wdopt.runtime.sim._laser_platform import SimPlatform as SimPlatform
 from wdopt.runtime.sim._motors import SimDiscs as SimDiscs
@@ -30,4 +31,5 @@ __all__ = [
     "SimPlatform",
     "SimTineMotor",
     "devices_for",
+    "quantise_angles",
 ]

@@ -22,6 +22,33 @@ if TYPE_CHECKING:
     from wdopt.rigs import Rig
 
 
+def quantise_angles(
+    angles_rad: tuple[float, float], *, step_rad: float, angle_max_rad: float
+) -> tuple[tuple[float, float], bool]:
+    """Clip each angle to [-angle_max, angle_max] and snap it to the servo lattice k x step.
+
+    The hardware gimbal (:mod:`wdopt.runtime.hardware`) sends what this returns, so both
+    implementations hold the same angles for the same command.
+
+    Args:
+        angles_rad: the commanded [alpha, theta], rad.
+        step_rad: servo resolution, rad (> 0).
+        angle_max_rad: the angle range's half width, rad (> 0).
+
+    Returns:
+        The lattice angles, rad, and whether either angle was clipped.
+    """
+    out, clipped = [], False
+    for a in angles_rad:
+        c = min(max(float(a), -angle_max_rad), angle_max_rad)
+        clipped |= c != a
+        k = round(c / step_rad)
+        if abs(k * step_rad) > angle_max_rad + 1e-12:  # keep the lattice point inside
+            k -= int(math.copysign(1, k))
+        out.append(k * step_rad)
+    return (out[0], out[1]), clipped
+
+
 class SimGimbal(SimActuator):
     """Two servos [alpha, theta] with a speed limit, step lattice, angle range and settle time.
 
@@ -90,15 +117,7 @@ class SimGimbal(SimActuator):
         return cls.from_model(rig.gimbals[index], clock, settle_s=settle_s, **kwargs)
 
     def _quantise(self, angles: tuple[float, float]) -> tuple[tuple[float, float], bool]:
-        out, clipped = [], False
-        for a in angles:
-            c = min(max(float(a), -self.angle_max), self.angle_max)
-            clipped |= c != a
-            k = round(c / self.step)
-            if abs(k * self.step) > self.angle_max + 1e-12:  # keep the lattice point inside
-                k -= int(math.copysign(1, k))
-            out.append(k * self.step)
-        return (out[0], out[1]), clipped
+        return quantise_angles(angles, step_rad=self.step, angle_max_rad=self.angle_max)
 
     def command(self, alpha_rad: float, theta_rad: float) -> Ack:
         if not (math.isfinite(alpha_rad) and math.isfinite(theta_rad)):
