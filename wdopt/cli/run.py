@@ -64,6 +64,11 @@ def run(args: argparse.Namespace) -> int:
         source_name=args.source,
     )  # fmt: skip
     live = sys.stderr.isatty() and not args.quiet
+    try:
+        session.arm()
+    except RuntimeError as exc:
+        session.close()
+        raise CliError(f"--serial {args.serial}: {exc}") from None
 
     def status(runner: Any) -> None:
         if live:

@@ -45,7 +45,33 @@ class Session:
     source: FrameSource | None
     log: RunLog | None
 
+    def arm(self, *, timeout_s: float = 1.0) -> None:
+        """Arm a microcontroller (hardware devices) and wait until it says it runs.
+
+        The microcontroller boots in its safe state and refuses set-points until armed; commands
+        sent before its acknowledgement would be reported unacknowledged. Simulated devices
+        need nothing. Raises RuntimeError when it does not arm within ``timeout_s`` (wall time).
+        """
+        arm = getattr(self.hardware, "arm", None)
+        if arm is None:
+            return
+        arm()
+        end = time.monotonic() + timeout_s
+        bus = self.hardware.bus
+        while time.monotonic() < end:
+            self.hardware.poll()
+            if bus.link_ok() and bus.link.device_mode == "RUN":
+                return
+            time.sleep(0.002)
+        raise RuntimeError(
+            f"the microcontroller did not arm within {timeout_s:g} s (link "
+            f"{bus.link.state}, mode {bus.link.device_mode})"
+        )
+
     def close(self) -> None:
+        close = getattr(self.hardware, "close", None)
+        if close is not None:
+            close()
         if self.source is not None:
             self.source.close()
         if self.log is not None:
