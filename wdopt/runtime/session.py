@@ -45,11 +45,55 @@ class Session:
     source: FrameSource | None
     log: RunLog | None
 
+    def arm(self, *, timeout_s: float = 1.0) -> None:
+        """Arm a microcontroller (hardware devices) and wait until it says it runs.
+
+        The microcontroller boots in its safe state and refuses set-points until armed; commands
+        sent before its acknowledgement would be reported unacknowledged. Simulated devices
+        need nothing. Raises RuntimeError when it does not arm within ``timeout_s`` (wall time).
+        """
+        arm = getattr(self.hardware, "arm", None)
+        if arm is None:
+            return
+        arm()
+        end = time.monotonic() + timeout_s
+        bus = self.hardware.bus
+        while time.monotonic() < end:
+            self.hardware.poll()
+            if bus.link_ok() and bus.link.device_mode == "RUN":
+                return
+            time.sleep(0.002)
+        raise RuntimeError(
+            f"the microcontroller did not arm within {timeout_s:g} s (link "
+            f"{bus.link.state}, mode {bus.link.device_mode})"
+        )
+
     def close(self) -> None:
+        close = getattr(self.hardware, "close", None)
+        if close is not None:
+            close()
         if self.source is not None:
             self.source.close()
         if self.log is not None:
             self.log.close()
+
+
+class AtTrueDistance:
+    """A simulated camera over a simulated machine: it sees the real field, so it is given the
+    machine's true distance (the simulated encoder's ``true_distance_m``), not the odometry
+    reading the controller gets, which may be faulty by design."""
+
+    def __init__(self, camera: FrameSource, truth: Callable[[], float]) -> None:
+        self.camera, self.truth = camera, truth
+
+    def read(self, t_s: float, distance_m: float) -> Any:
+        return self.camera.read(t_s, self.truth())
+
+    def close(self) -> None:
+        self.camera.close()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.camera, name)
 
 
 def open_session(
@@ -88,6 +132,12 @@ def open_session(
         from wdopt.runtime.sim import devices_for
 
         devices = devices_for(rig, clock, seed)
+    truth = getattr(devices.odometry, "true_distance_m", None)
+    if source is not None and truth is not None:
+        from wdopt.runtime.sources import SimCamera
+
+        if isinstance(source, SimCamera):
+            source = AtTrueDistance(source, truth)
     log = None if log_path is None else RunLog(log_path)
     events = Events(log)
     options = dict(options or {})
