@@ -148,8 +148,10 @@ def _table_at(c: LawConsts, lam: Array, y: Array) -> Array:
 
 def _integral(p: Array, wa: Array, wb: Array, t: Array, a: Array) -> Array:
     """Phase turned in t when the spin ramps at +-a from wa to plateau p, then to wb."""
-    return t * p - jnp.sign(p - wa) * (p - wa) ** 2 / (2 * a) - jnp.sign(p - wb) * (p - wb) ** 2 / (
-        2 * a
+    return (
+        t * p
+        - jnp.sign(p - wa) * (p - wa) ** 2 / (2 * a)
+        - jnp.sign(p - wb) * (p - wb) ** 2 / (2 * a)
     )
 
 
@@ -184,7 +186,7 @@ def _plateau(c: LawConsts, wa: Array, wb: Array, t: Array, target: Array, iters:
     return 0.5 * (lo + hi)
 
 
-# -- the DP ------------------------------------------------------------------------------------------
+# -- the DP --------------------------------------------------------------------------------------
 
 
 def _range_min(v: Array, start: Array, length: Array) -> Array:
@@ -226,7 +228,7 @@ def _windows(c: LawConsts, t: Array, n_g: int) -> tuple[Array, Array, Array]:
 def _best_path(c: LawConsts, phi0: Array, w0: Array, tau: Array, cost: Array,
                valid: Array) -> tuple[Array, Array, Array]:  # fmt: skip
     """Forward DP and back-tracking: the (q_i, g_i) of least total cost, and that cost."""
-    n_k, n_q, n_g = cost.shape
+    n_g = cost.shape[2]
     dpsi = 2 * jnp.pi / (c.rotor.tine_count * n_g)
     pitch = n_g * dpsi
     # Stage 0, from the start state.
@@ -244,7 +246,9 @@ def _best_path(c: LawConsts, phi0: Array, w0: Array, tau: Array, cost: Array,
         w = jnp.where(feas_i[:, :, None], _range_min(v, start, length), jnp.inf)
         return jnp.where(valid_i, cost_i + jnp.min(w, axis=0), v), v
 
-    v_last, v_before = jax.lax.scan(forward, v0, stages, unroll=True)  # v_before[i - 1]: stage i - 1
+    v_last, v_before = jax.lax.scan(
+        forward, v0, stages, unroll=True
+    )  # v_before[i - 1]: stage i - 1
     flat = jnp.argmin(v_last)
     total = v_last.reshape(-1)[flat]
 
@@ -304,9 +308,8 @@ def plan(c: LawConsts, phi0: Array, w0: Array, v: Array, tau: Array, y: Array,
         keep = valid[i]
         return jax.tree.map(lambda a, b: jnp.where(keep, a, b), new, carry), out
 
-    (phi_e, w_e, t_e), (phi_a, wa, ta, wb, tt, inc) = jax.lax.scan(
-        forward, (jnp.asarray(phi0, tau.dtype), jnp.asarray(w0, tau.dtype), jnp.zeros((), tau.dtype)),
-        jnp.arange(n_k))  # fmt: skip
+    start = (jnp.asarray(phi0, tau.dtype), jnp.asarray(w0, tau.dtype), jnp.zeros((), tau.dtype))
+    (phi_e, w_e, t_e), (phi_a, wa, ta, wb, tt, inc) = jax.lax.scan(forward, start, jnp.arange(n_k))
     p = _plateau(c, wa, wb, tt, inc)
     a = c.accel
     r1, r2 = jnp.abs(p - wa) / a, jnp.abs(p - wb) / a
@@ -325,7 +328,9 @@ def plan(c: LawConsts, phi0: Array, w0: Array, v: Array, tau: Array, y: Array,
                          jnp.sign(wb - p) * a * valid_f], 1).reshape(-1)  # fmt: skip
     r_tail = jnp.abs(c.tail_spin - w_e) / a
     seg_t = jnp.concatenate([seg_t, jnp.stack([t_e, t_e + r_tail])])
-    seg_phi = jnp.concatenate([seg_phi, jnp.stack([phi_e, phi_e + r_tail * (w_e + c.tail_spin) / 2])])
+    seg_phi = jnp.concatenate(
+        [seg_phi, jnp.stack([phi_e, phi_e + r_tail * (w_e + c.tail_spin) / 2])]
+    )
     seg_w = jnp.concatenate([seg_w, jnp.stack([w_e, c.tail_spin])])
     seg_acc = jnp.concatenate([seg_acc, jnp.stack([jnp.sign(c.tail_spin - w_e) * a, 0.0 * a])])
     pass_phi = phi_a + inc
@@ -336,13 +341,14 @@ def plan(c: LawConsts, phi0: Array, w0: Array, v: Array, tau: Array, y: Array,
     return Plan(seg_t, seg_phi, seg_w, seg_acc, pass_phi, wb, clearance, total)
 
 
-# -- clearances from tip positions -------------------------------------------------------------------
+# -- clearances from tip positions ---------------------------------------------------------------
 
 
 def profile_phase(prof: tuple[Array, Array, Array, Array], t: Array) -> Array:
     """Phase of a segment profile at plan times t (any shape); before the start: segment 0."""
     seg_t, seg_phi, seg_w, seg_acc = prof
-    k = jnp.clip(jnp.searchsorted(seg_t, t, side="right") - 1, 0, seg_t.shape[0] - 1)
+    k = jnp.searchsorted(seg_t, t, side="right", method="compare_all") - 1
+    k = jnp.clip(k, 0, seg_t.shape[0] - 1)
     dt = t - seg_t[k]
     return seg_phi[k] + seg_w[k] * dt + 0.5 * seg_acc[k] * dt * dt
 
@@ -398,23 +404,17 @@ def plan_clearances(c: LawConsts, prof: tuple[Array, Array, Array, Array], v: Ar
     return _clearance_at(c, phase, jnp.broadcast_to(d, t.shape), y)
 
 
-def record_clearance(c: LawConsts, d_rel: Array, phase: Array, ok: Array, y: Array,
-                     *, samples: int) -> Array:  # fmt: skip
-    """Clearance of one stem from the commands sent: NaN unless commands cover its window.
+def record_clearance(c: LawConsts, phase: Array, y: Array) -> Array:
+    """Clearance of one stem from the commanded phases over its pass window, metres.
 
     Args:
         c: the constants.
-        d_rel: axis position of each command relative to the stem (M,), increasing, metres.
-        phase: the commanded phase there (M,), continuous, rad.
-        ok: 1 where a phase command was in force, else 0 (M,).
+        phase: the commanded phase (S,) at axis positions ``window_m(c) * linspace(-1, 1, S)``
+            relative to the stem (the caller interpolates its command record), rad.
         y: the stem's lateral offset, metres.
-        samples: samples over the window (static).
     """
-    d = jnp.linspace(-1.0, 1.0, samples) * window_m(c)
-    covered = jnp.interp(d, d_rel, ok, left=0.0, right=0.0)
-    ph = jnp.interp(d, d_rel, phase)
-    clear = _clearance_at(c, ph, d, y)
-    return jnp.where(jnp.all(covered > 1.0 - 1e-9), clear, jnp.nan)
+    d = jnp.linspace(-1.0, 1.0, phase.shape[-1]) * window_m(c)
+    return _clearance_at(c, phase, d, y)
 
 
 def lambda_grid(speed_min: float, speed_max: float, spin_min: float, spin_max: float,

@@ -10,7 +10,10 @@ it from the next tick on, for which it was planned.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import tempfile
 from bisect import bisect_right
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -19,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from wdopt import _jax_cache
 from wdopt._numeric import scalar
 from wdopt.models import TineRotor
 from wdopt.models import blade as bl
@@ -28,6 +32,8 @@ if TYPE_CHECKING:
     from wdopt.rigs import Rig
 
 TWO_PI = 2.0 * math.pi
+# Compiled laws of this process: (consts, plan, record) by TineLaw._key.
+_COMPILED: dict[tuple[Any, ...], tuple[Any, Any, Any]] = {}
 
 
 @dataclass(frozen=True)
@@ -142,34 +148,44 @@ class TineLaw:
         self.consts: law.LawConsts | None = None
 
     # -- start-up -------------------------------------------------------------------------------
+    def _key(self, dtype: Any) -> tuple[Any, ...]:
+        """Everything the compiled law depends on."""
+        r = self.rotor
+        numbers = (self.radius_m, scalar(r.tine_width_m), scalar(r.axis_lateral_m),
+                   self.spin_min, self.spin_max, self.accel, self.nominal_spin,
+                   self.stem_radius_m, self.speed_min, self.speed_max)  # fmt: skip
+        return (r.tine_count, numbers, self.settings, str(dtype))
+
     def compile(self) -> None:
-        """Build the clearance table and compile the plan and record functions."""
+        """Build the clearance table and compile the plan and record functions.
+
+        Compiled once per process for the same rig numbers and settings (a replay or a second
+        run reuses them); the table is also kept on disk beside JAX's compilation cache.
+        """
+        dtype = jnp.zeros(()).dtype
+        key = self._key(dtype)
+        if key not in _COMPILED:
+            _COMPILED[key] = self._build(dtype, key)
+        self.consts, self._plan_fn, self._record_fn = _COMPILED[key]
+        self._window = np.linspace(-1.0, 1.0, self.settings.window_samples) * self.window_m
+
+    def _build(self, dtype: Any, key: tuple[Any, ...]) -> tuple[Any, Any, Any]:
         s, r = self.settings, self.rotor
         lam0, dlam = law.lambda_grid(self.speed_min, self.speed_max, self.spin_min,
                                      self.spin_max, self.radius_m, s.lambda_bins)  # fmt: skip
-        dtype = jnp.zeros(()).dtype
-        lam = jnp.asarray(lam0 + dlam * np.arange(s.lambda_bins), dtype)
-        phases = jnp.asarray(np.arange(s.phase_bins) * TWO_PI / (r.tine_count * s.phase_bins),
-                             dtype)  # fmt: skip
-        ys = jnp.asarray(np.linspace(-s.lateral_max_m, s.lateral_max_m, s.lateral_bins), dtype)
-
-        def table_fn(lam: jax.Array, phases: jax.Array, ys: jax.Array) -> jax.Array:
-            return law.clearance_table(r, lam, phases, ys, self.stem_radius_m,
-                                       samples=s.table_samples)  # fmt: skip
-
-        table = jax.jit(table_fn).lower(lam, phases, ys).compile()(lam, phases, ys)
+        ys = np.linspace(-s.lateral_max_m, s.lateral_max_m, s.lateral_bins)
+        table = jnp.asarray(self._table(lam0, dlam, ys, dtype, key), dtype)
         as_a = lambda x: jnp.asarray(x, dtype)  # noqa: E731
         c = law.LawConsts(
-            rotor=r, table=table, lam0=as_a(lam0), dlam=as_a(dlam), y0=ys[0], dy=ys[1] - ys[0],
+            rotor=r, table=table, lam0=as_a(lam0), dlam=as_a(dlam), y0=as_a(ys[0]),
+            dy=as_a(ys[1] - ys[0]),
             spins=jnp.linspace(self.lo, self.hi, s.spin_levels, dtype=dtype),
             accel=as_a(self.accel * (1.0 - s.accel_margin)), lo=as_a(self.lo), hi=as_a(self.hi),
             tail_spin=as_a(min(max(self.nominal_spin, self.lo), self.hi)),
             sigma=as_a(s.damage_scale_m), reach=as_a(s.reach_m),
             stem_clear=as_a(self.stem_radius_m + 0.5 * scalar(r.tine_width_m)),
         )  # fmt: skip
-        self.consts = c
-        k, m = s.stems, s.ring
-        n = r.tine_count
+        k, n = s.stems, r.tine_count
 
         def plan_fn(x: jax.Array) -> tuple[law.Plan, jax.Array]:
             tau, y = x[3 : 3 + k], x[3 + k : 3 + 2 * k]
@@ -179,11 +195,49 @@ class TineLaw:
             return p, jnp.where(spacing > 0, required, jnp.nan)
 
         def record_fn(x: jax.Array) -> jax.Array:
-            return law.record_clearance(c, x[:m], x[m : 2 * m], x[2 * m : 3 * m], x[3 * m],
-                                        samples=s.window_samples)  # fmt: skip
+            return law.record_clearance(c, x[:-1], x[-1])
 
-        self._plan_fn = jax.jit(plan_fn).lower(jnp.zeros(3 + 4 * k, dtype)).compile()
-        self._record_fn = jax.jit(record_fn).lower(jnp.zeros(3 * m + 1, dtype)).compile()
+        plan_c = jax.jit(plan_fn).lower(jnp.zeros(3 + 4 * k, dtype)).compile()
+        record_c = jax.jit(record_fn).lower(jnp.zeros(s.window_samples + 1, dtype)).compile()
+        # First calls run here, not in the first ticks.
+        x = np.zeros(3 + 4 * k)
+        x[1:4], x[3 + 2 * k] = (self.lo, self.speed_min, 0.5), 1.0
+        jax.block_until_ready(plan_c(jnp.asarray(x, dtype)))
+        jax.block_until_ready(record_c(jnp.zeros(s.window_samples + 1, dtype)))
+        return c, plan_c, record_c
+
+    def _table(self, lam0: float, dlam: float, ys: np.ndarray, dtype: Any,
+               key: tuple[Any, ...]) -> np.ndarray:  # fmt: skip
+        """The clearance table (:func:`_tines_law.clearance_table`), from disk when cached."""
+        s, r = self.settings, self.rotor
+        digest = hashlib.sha256(repr((key, lam0, dlam, jax.__version__)).encode()).hexdigest()
+        path = _jax_cache.cache_dir().parent / f"tines_table_{digest[:24]}.npy"
+        if path.is_file():
+            try:
+                table = np.load(path)
+                if table.shape == (s.lambda_bins, s.phase_bins, s.lateral_bins):
+                    return table
+            except (OSError, ValueError):
+                pass  # unreadable: build it again
+        lam = jnp.asarray(lam0 + dlam * np.arange(s.lambda_bins), dtype)
+        phases = jnp.asarray(np.arange(s.phase_bins) * TWO_PI / (r.tine_count * s.phase_bins),
+                             dtype)  # fmt: skip
+
+        def table_fn(lam: jax.Array, phases: jax.Array, ys: jax.Array) -> jax.Array:
+            return law.clearance_table(r, lam, phases, ys, self.stem_radius_m,
+                                       samples=s.table_samples)  # fmt: skip
+
+        ys_a = jnp.asarray(ys, dtype)
+        table = np.asarray(jax.jit(table_fn).lower(lam, phases, ys_a).compile()(lam, phases, ys_a))
+        try:  # write then rename: a reader sees no file or a whole one
+            path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npy.tmp")
+            with os.fdopen(fd, "wb") as fh:
+                np.save(fh, table)
+            os.replace(tmp, path)
+        except OSError:
+            pass  # no cache: build it next time too
+        return table
 
     # -- per plan ---------------------------------------------------------------------------------
     def dispatch(
@@ -232,16 +286,29 @@ class TineLaw:
         finite = all(bool(np.isfinite(a).all()) for a in (*arrays, clearance, pass_w))
         finite = finite and bool(np.isfinite(np.asarray(p.cost)))
         v, d0 = meta["speed_m_per_s"], meta["d_start_m"]
+        seg_t, seg_phi, seg_w, seg_acc = (a.tolist() for a in arrays)
         return Profile(
-            d0, v, meta["offset_rad"], *(a.tolist() for a in arrays),
-            stem_ids=[s[0] for s in meta["stems"]],
-            pass_d_m=[s[1] for s in meta["stems"]],
+            d_start_m=d0, speed_m_per_s=v, offset_rad=meta["offset_rad"], seg_t=seg_t,
+            seg_phi=seg_phi, seg_w=seg_w, seg_acc=seg_acc,
+            stem_ids=[s[0] for s in meta["stems"]], pass_d_m=[s[1] for s in meta["stems"]],
             clearance_m=clearance.tolist(), pass_w=pass_w.tolist(), required_w=req.tolist(),
             finite=finite,
         )  # fmt: skip
 
     def record_clearance(self, d_rel: np.ndarray, phase: np.ndarray, ok: np.ndarray,
                          y_m: float) -> float:  # fmt: skip
-        """Clearance of a stem from the command record (relative distances, see _tines_law)."""
-        x = np.concatenate([d_rel, phase, ok, [y_m]])
+        """Clearance of a stem from the commands sent, NaN unless phase commands cover its pass
+        window.
+
+        Args:
+            d_rel: axis distance each command was meant for, relative to the stem, increasing, m.
+            phase: the commanded phase, continuous where ``ok``, rad.
+            ok: 1 where a phase command was in force, else 0.
+            y_m: the stem's lateral offset, metres.
+        """
+        w = self._window
+        covered = np.interp(w, d_rel, ok, left=0.0, right=0.0)
+        if not bool(np.all(covered > 1.0 - 1e-9)):
+            return math.nan
+        x = np.append(np.interp(w, d_rel, phase), y_m)
         return float(self._record_fn(jnp.asarray(x)))

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import deque
 from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
@@ -144,6 +145,7 @@ class TineController(ControllerBase):
         self.speed_range = ((1 - SPEED_RANGE_MARGIN) * lo, (1 + SPEED_RANGE_MARGIN) * hi)
         self.freeze_m = self.law.window_m + 0.02
         self.pipeline: Any = None
+        self._frame_hw: tuple[int, int] = (0, 0)
         self.trigger: Any = None
         self.passes: list[dict[str, Any]] = []
         self.counts = {k: 0 for k in ("plans", "commands", "late", "least_damage",
@@ -156,8 +158,9 @@ class TineController(ControllerBase):
         self._dirty = True
         self._want = False
         self._retry_frames = False
-        self._lost: tuple[float, float, float] | None = None  # (t, d, v) when odometry went
-        self._last: tuple[float, float, float] | None = None
+        self._lost: tuple[float, float, float] | None = None  # the reference when it went
+        self._recent: deque[tuple[float, float, float]] = deque(maxlen=256)  # trusted (t, d, v)
+        self.stall_s = float(rig.runtime.odometry_stall_s)
         self._ticks = 0
 
     # -- the Controller protocol ----------------------------------------------------------------
@@ -169,14 +172,17 @@ class TineController(ControllerBase):
         _jax_cache.enable()
         self.law.compile()
         rig = self.rig
+        cam = rig.camera
+        assert cam is not None  # checked at construction
         if self.frame_scale != 1.0:
-            cam = rig.camera
             w = round(cam.image_width_px * self.frame_scale)
             h = round(cam.image_height_px * self.frame_scale)
             with warnings.catch_warnings():  # intended: frames are this size
                 warnings.simplefilter("ignore")
                 rig = eqx.tree_at(lambda r: r.camera, rig, scaled_camera(cam, w, h))
         self.pipeline = build_pipeline(rig)
+        cam = self.pipeline.rig_camera
+        self._frame_hw = (cam.image_height_px, cam.image_width_px)
         self.trigger = self.pipeline.trigger()
         self.make_safe(TOOL)
 
@@ -187,6 +193,14 @@ class TineController(ControllerBase):
         return want
 
     def detect(self, image: np.ndarray, *, distance_m: float) -> FrameResult:
+        """Stitch and find the stems; a frame of another size than the camera's is corrupt."""
+        from wdopt.vision.frame import FrameResult
+
+        shape = getattr(image, "shape", ())
+        if tuple(shape[:2]) != self._frame_hw:
+            h, w = self._frame_hw
+            return FrameResult("bad_frame", message=f"corrupt frame: shape {shape}, the camera "
+                               f"gives {w}x{h} px", outputs={"plant_spacing_m": []})  # fmt: skip
         d = float(distance_m)
         return self.pipeline.process(image, odometry_m=d if math.isfinite(d) else None)
 
@@ -207,23 +221,26 @@ class TineController(ControllerBase):
             out["clearance_median_m"] = float(np.median(clear))
         return out
 
-    # -- one tick -----------------------------------------------------------------------------------
+    # -- one tick ---------------------------------------------------------------------------------
     def control(self, obs: Observation, tools: tuple[str, ...]) -> None:
         self._ticks += 1
         t, d = obs.t_s, obs.distance_m
         if obs.odometry_fault or not math.isfinite(d):
-            if self._lost is None and self._last is not None:
-                self._lost = self._last
+            if self._lost is None and self._recent:
+                # A stall is found only after stall_s: the readings just before it are suspect.
+                old = [r for r in self._recent if r[0] <= t - self.stall_s - 0.1]
+                self._lost = old[-1] if old else self._recent[0]
+            self._recent.clear()
             self.speed.reset()
             self.ring.gap(math.nan)
             return
         v = self.speed.update(t, d, obs.speed_m_per_s)
         if self._lost is not None:
             self._check_origin(t, d)
-        self._last = (t, d, v)
+        self._recent.append((t, d, v))
         self._frames(obs, d, v)
-        for stem in self.stem_track.passed(d, self.law.window_m):
-            self._retire(stem)
+        for stem in self.stem_track.passed(self.ring.last_d, self.law.window_m):
+            self._retire(stem)  # its window lies wholly behind the last command sent
         if not self._speed_ok(v):
             self.ring.gap(d)
             return
@@ -258,12 +275,13 @@ class TineController(ControllerBase):
         return False
 
     def _check_origin(self, t: float, d: float) -> None:
-        """After an odometry fault: keep the stems if the distance is where it should be."""
+        """After an odometry fault: keep the stems if the distance is where dead reckoning from
+        before the fault puts it (within the jump threshold plus 5 % of the distance since)."""
         assert self._lost is not None
         t0, d0, v0 = self._lost
         self._lost = None
         predicted = d0 + v0 * (t - t0)
-        if abs(d - predicted) <= self.jump_m:
+        if abs(d - predicted) <= self.jump_m + 0.05 * abs(predicted - d0):
             return
         n = self.stem_track.drop_all()
         self.counts["stems_dropped"] += n
@@ -272,12 +290,11 @@ class TineController(ControllerBase):
         self.pipeline.reset()
         self.trigger.reset()
 
-    # -- planning and commanding ---------------------------------------------------------------------
+    # -- planning and commanding ------------------------------------------------------------------
     def _drive(self, t: float, d: float, v: float) -> None:
         d_eff = d + v * self.latency_s
-        if self._pending is not None:
-            if not self._install(t, d_eff):
-                return
+        if self._pending is not None and not self._install(t, d_eff):
+            return
         if self._next is not None and d_eff >= self._next.d_start_m:
             self._plan, self._next = self._next, None
         plan = self._plan
@@ -411,4 +428,3 @@ class TineController(ControllerBase):
         self.passes.append(rec)
         self._planned.pop(stem.id, None)
         self.events.write("pass", t_s=self.t_s, **rec)
-
