@@ -211,7 +211,8 @@ def _range_min(v: Array, start: Array, length: Array) -> Array:
     table = jnp.stack(levels).reshape(-1)
     j = jnp.floor(jnp.log2(length.astype(v.dtype)) + 1e-6).astype(int)[:, :, None]
     base = (j * n_q + jnp.arange(n_q)[:, None, None]) * width + start
-    return jnp.minimum(jnp.take(table, base), jnp.take(table, base + length[:, :, None] - 2**j))
+    both = jnp.take(table, jnp.stack([base, base + length[:, :, None] - 2**j]))  # one gather
+    return jnp.min(both, axis=0)
 
 
 def _windows(c: LawConsts, t: Array, n_g: int) -> tuple[Array, Array, Array]:
@@ -252,17 +253,21 @@ def _best_path(c: LawConsts, phi0: Array, w0: Array, tau: Array, cost: Array,
     flat = jnp.argmin(v_last)
     total = v_last.reshape(-1)[flat]
 
+    # Per stage and target spin level: (window start, window span, feasible) of each source.
+    cols = jnp.stack([k_lo, k_hi - k_lo, feas.astype(k_lo.dtype)], axis=1)  # (K - 1, 3, Q, Q)
+
     def back(state: tuple[Array, Array], xs: tuple[Array, ...]):
         q1, g1 = state  # the state at stage i; find its best source at stage i - 1
-        v_prev, valid_i, lo_i, hi_i, feas_i = xs
-        rel = jnp.mod(g1 - g_all[None, :] - lo_i[:, q1][:, None], n_g)
-        allowed = feas_i[:, q1][:, None] & (rel <= (hi_i - lo_i)[:, q1][:, None])
+        v_prev, valid_i, cols_i = xs
+        lo_q, span_q, feas_q = cols_i[:, :, q1]  # (Q,) each: sources into spin level q1
+        rel = jnp.mod(g1 - g_all[None, :] - lo_q[:, None], n_g)
+        allowed = (feas_q[:, None] > 0) & (rel <= span_q[:, None])
         src = jnp.argmin(jnp.where(allowed, v_prev, jnp.inf))
         prev = (jnp.where(valid_i, src // n_g, q1), jnp.where(valid_i, src % n_g, g1))
         return prev, (q1, g1)
 
     (q0, g0), (qs, gs) = jax.lax.scan(back, (flat // n_g, flat % n_g),
-                                      (v_before, valid[1:], k_lo, k_hi, feas), reverse=True,
+                                      (v_before, valid[1:], cols), reverse=True,
                                       unroll=True)  # fmt: skip
     return jnp.concatenate([q0[None], qs]), jnp.concatenate([g0[None], gs]), total
 

@@ -144,6 +144,7 @@ class TineLaw:
         self.lo = self.spin_min * (1.0 + s.spin_margin)
         self.hi = self.spin_max * (1.0 - s.spin_margin)
         self._plan_fn: Any = None
+        self._dtype = np.dtype(float)
         self._record_fn: Any = None
         self.consts: law.LawConsts | None = None
 
@@ -167,6 +168,7 @@ class TineLaw:
         if key not in _COMPILED:
             _COMPILED[key] = self._build(dtype, key)
         self.consts, self._plan_fn, self._record_fn = _COMPILED[key]
+        self._dtype = np.dtype(dtype)  # inputs go to the executables as numpy arrays
         self._window = np.linspace(-1.0, 1.0, self.settings.window_samples) * self.window_m
 
     def _build(self, dtype: Any, key: tuple[Any, ...]) -> tuple[Any, Any, Any]:
@@ -274,7 +276,7 @@ class TineLaw:
             x[3 + 3 * k + i] = spacing
         meta = {"d_start_m": d_start_m, "speed_m_per_s": speed_m_per_s, "offset_rad": offset,
                 "stems": stems[:k]}  # fmt: skip
-        return self._plan_fn(jnp.asarray(x)), meta
+        return self._plan_fn(x.astype(self._dtype)), meta
 
     def collect(self, running: Any, meta: dict[str, Any]) -> Profile:
         """Wait for a dispatched plan and return it as a :class:`Profile`."""
@@ -310,5 +312,5 @@ class TineLaw:
         covered = np.interp(w, d_rel, ok, left=0.0, right=0.0)
         if not bool(np.all(covered > 1.0 - 1e-9)):
             return math.nan
-        x = np.append(np.interp(w, d_rel, phase), y_m)
-        return float(self._record_fn(jnp.asarray(x)))
+        x = np.append(np.interp(w, d_rel, phase), y_m).astype(self._dtype)
+        return float(self._record_fn(x))

@@ -146,7 +146,7 @@ class CommandRing:
     def chronological(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(distance, phase, ok), oldest first."""
         k = self.i % self.size
-        return np.roll(self.d, -k), np.roll(self.phase, -k), np.roll(self.ok, -k)
+        return tuple(np.concatenate((a[k:], a[:k])) for a in (self.d, self.phase, self.ok))  # type: ignore[return-value]
 
 
 class SpeedEstimate:

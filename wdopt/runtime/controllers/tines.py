@@ -66,8 +66,11 @@ class TineController(ControllerBase):
 
     - odometry (stall, jump, backwards, non-finite): no stem can be placed under the axis; safe
       until the odometry is trusted again, then re-acquire. The stems are kept when the recovered
-      distance is the one dead reckoning predicts (within ``[runtime] odometry_jump``), else the
-      odometry's origin moved: all are dropped (``stems_dropped``) and the strip restarted.
+      distance is where dead reckoning from before the fault puts it (from stall_s + 0.1 s before
+      it was found, as a stall shows only after stall_s; within ``[runtime] odometry_jump`` plus
+      5 % of the distance since), else the odometry's origin moved: all are dropped
+      (``stems_dropped``) and the strip restarted. Until a stall is found the tines follow the
+      frozen distance as far as the drive's minimum spin lets them (tracking errors).
     - frame (missing, corrupt, late, black, duplicated, the pipeline's bad frame): safe until the
       next good frame, which is asked for every tick; the stems already seen are kept.
     - deadline (the previous tick overran): safe for that tick, then re-acquire.
@@ -159,8 +162,9 @@ class TineController(ControllerBase):
         self._want = False
         self._retry_frames = False
         self._lost: tuple[float, float, float] | None = None  # the reference when it went
-        self._recent: deque[tuple[float, float, float]] = deque(maxlen=256)  # trusted (t, d, v)
         self.stall_s = float(rig.runtime.odometry_stall_s)
+        keep = math.ceil((self.stall_s + 0.5) / self.tick_s) + 1  # reaches past a stall's onset
+        self._recent: deque[tuple[float, float, float]] = deque(maxlen=keep)  # trusted (t, d, v)
         self._ticks = 0
 
     # -- the Controller protocol ----------------------------------------------------------------
@@ -402,15 +406,16 @@ class TineController(ControllerBase):
             self._planned = {}
 
     def _retry_model(self, t: float, d: float, v: float) -> None:
-        """While the law gives non-finite plans: try one per tick; clear when finite."""
-        if self._pending is None:
-            self._plan = None
-            self._dispatch(t, d, v)
-            return
-        plan = self.law.collect(*self._pending)
-        self._pending = None
-        if plan.finite:
-            self.clear(TOOL, "model")
+        """While the law gives non-finite plans: one per tick (dispatched, collected the next);
+        clear the fault when one is finite (the tines then re-acquire)."""
+        if self._pending is not None:
+            plan = self.law.collect(*self._pending)
+            self._pending = None
+            if plan.finite:
+                self.clear(TOOL, "model")
+                return
+        self._plan = None
+        self._dispatch(t, d, v)
 
     def _retire(self, stem: Any) -> None:
         """A stem's pass is over: its clearance under the commands sent, logged."""
