@@ -4,9 +4,11 @@ Each tick: poll the hardware link (when there is one), read and judge the odomet
 when the controller wants one, judge it and run the vision pipeline on it, deliver the detections
 ``[control] processing_latency`` after the capture (the time the robot's computer needs for them),
 hand the controller one :class:`~wdopt.runtime.observation.Observation`, and measure the tick's
-own work (vision excluded) against the deadline. Everything the controller saw is logged (``obs``
-records) and every call it made to its devices (``call`` records, :mod:`.recording`), so
-:mod:`.replay` can run the same controller again on the same inputs.
+own work against the deadline: vision excluded, and the frame's acquisition too (a camera driver
+hands over a buffer; a simulated camera renders the view, which is the simulation's cost).
+Everything the controller saw is logged (``obs`` records) and every call it made to its devices
+(``call`` records, :mod:`.recording`), so :mod:`.replay` can run the same controller again on
+the same inputs.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ class RunStats:
     overruns: int = 0
     tick_work_s: list[float] = field(default_factory=list)
     vision_s: list[float] = field(default_factory=list)
+    read_s: list[float] = field(default_factory=list)
 
 
 class Runner:
@@ -125,9 +128,11 @@ class Runner:
             self._history.append((t, self.distance_m))
         self.events.distance_m = self.distance_m
         frame_fault = ""
-        vision_s = 0.0
+        vision_s = read_s = 0.0
         if self.source is not None and self.controller.wants_frame(t):
+            r0 = self.timer()
             frame = self.source.read(t, reading.distance_m)
+            read_s = self.timer() - r0
             if frame is not None:
                 self.stats.frames += 1
                 frame_fault = self.frames.check(frame, t)
@@ -156,7 +161,7 @@ class Runner:
         )
         self.events.write("obs", t_s=t, **obs.to_json())
         self.controller.step(obs)
-        work = self.timer() - start - vision_s
+        work = self.timer() - start - vision_s - read_s
         self._overrun_s = max(work - self.deadline_s, 0.0)
         if self._overrun_s > 0.0:
             self.stats.overruns += 1
@@ -165,6 +170,8 @@ class Runner:
             self.stats.tick_work_s.append(work)
             if vision_s:
                 self.stats.vision_s.append(vision_s)
+            if read_s:
+                self.stats.read_s.append(read_s)
         return obs
 
     def run(
