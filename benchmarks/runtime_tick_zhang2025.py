@@ -15,6 +15,9 @@ itself to one core (OpenCV to one thread). It measures:
   the next, and JAX computes it in between; on a virtual clock nothing separates the two ticks,
   so its compute lands in one of them (on the robot's clock it runs while the loop waits).
 
+- the same on the machine's clock (``--realtime`` seconds): the loop sleeps to each tick, and the
+  plan JAX computes after a dispatch runs in that time, as it would on the robot.
+
 Frames: a warm-up run renders the frames the controller asks for (SimCamera at the true distance,
 ``--scale`` of the camera's size); the timed runs are served the same frames from memory at the
 same ticks (the controller is deterministic), so the tick work holds what a robot's tick holds:
@@ -167,10 +170,44 @@ def ticks(plants: int, scale: float) -> None:
             print(f"               pass ticks  {_stats(passed)}")
 
 
+def realtime(seconds: float, scale: float) -> None:
+    """A run on the machine's clock: between ticks the loop sleeps, and the plans JAX computes
+    after a tick's dispatch run then (as on the robot). Rendering and vision are not tick work."""
+    import cv2
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    cv2.setNumThreads(1)
+    from wdopt import rigs
+    from wdopt.runtime.clock import MonotonicClock
+    from wdopt.runtime.field import FieldLayout
+    from wdopt.runtime.session import open_session
+    from wdopt.runtime.sources import SimCamera
+
+    rig = rigs.load(RIG_PATH)
+    layout = FieldLayout.from_rig(rig, seed=3, n_per_row=100)
+    cam = SimCamera(rig.camera, layout, period_s=float(rig.runtime.tick_s), scale=scale, seed=1)
+    # Start a controller once so that this run's start-up is short: the simulated machine drives
+    # from the session's creation on, and the first plants should not pass during it.
+    open_session(rig, source=None, options={"frame_scale": scale}).controller.start()
+    s = open_session(rig, source=cam, clock=MonotonicClock(), options={"frame_scale": scale})
+    st = s.runner.run(duration_s=seconds)
+    s.close()
+    summ = s.controller.summary()
+    print(
+        f"real clock, {seconds:g} s: {st.ticks} ticks, overruns {st.overruns}, stems passed "
+        f"{summ['passes']} (unplanned {summ['passed_unplanned']}), faults {summ['faults']}, "
+        f"tracking errors {summ['tracking']}"
+    )
+    print(f"               all ticks   {_stats(st.tick_work_s)}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plants", type=int, default=40)
     ap.add_argument("--scale", type=float, default=0.5)
+    ap.add_argument("--realtime", type=float, default=15.0,
+                    help="seconds of a run on the real clock (0: none)")  # fmt: skip
     ap.add_argument("--startup-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.startup_child:
@@ -184,6 +221,8 @@ def main() -> None:
             f"{r['total_s']:.2f} s, imports and rig {r['imports_s']:.2f} s)"
         )
     ticks(args.plants, args.scale)
+    if args.realtime > 0:
+        realtime(args.realtime, args.scale)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,9 @@ Tolerance: the planned clearance is computed from the stem the vision found (at 
 1.5 mm of the true one in these runs) and the phase commanded; the motor follows the command to
 well under 0.01 rad (1 mm at the 0.12 m tip radius). A stem 1.5 mm off moves its clearance by at
 most 1.5 mm, so ``TOL_M`` = 3 mm.
+
+Frames are rendered at half the camera's size (``tines_support.SCALE``, 2 mm/px) to keep the
+vision of a 100-plant row at about a second; the run at the camera's full size is marked slow.
 """
 
 from __future__ import annotations
@@ -27,15 +30,16 @@ from wdopt.runtime.sources import FolderSource, SimCamera, record_frames
 TOL_M = 3e-3
 
 
-def check_clearances(s, probe, layout, *, label: str) -> np.ndarray:
-    """Every crop passed under a phase plan, no closer than planned; returns the true ones."""
+def check_clearances(s, probe, layout, *, label: str) -> tuple[np.ndarray, np.ndarray]:
+    """Every crop passed under a phase plan, no closer than planned (within TOL_M); returns the
+    true and the planned clearances."""
     passes = [p for p in ts.passes_by_crop(s, layout) if p is not None]
     truth = ts.true_clearances(probe, layout)
     planned = np.array([p["clearance_m"] if p["planned"] else math.nan for p in passes])
     assert all(p["planned"] for p in passes), label
     worst = int(np.argmin(truth - planned))
     assert np.all(truth >= planned - TOL_M), (label, worst, truth[worst], planned[worst])
-    return truth
+    return truth, planned
 
 
 def short_spacing_m() -> float:
@@ -69,7 +73,7 @@ def row24(tmp_path_factory):
 
 def test_24_plants_pass_between_the_tines(row24):
     s, probe, layout, _, _ = row24
-    truth = check_clearances(s, probe, layout, label="24 plants")
+    truth, _ = check_clearances(s, probe, layout, label="24 plants")
     summ = s.controller.summary()
     assert summ["faults"] == {} and summ["late"] == 0 and summ["passed_unplanned"] == 0
     assert summ["passes"] == 24 and summ["stems_seen"] == 24
@@ -123,12 +127,11 @@ def test_actuation_latency_is_planned_for():
     check_clearances(s, probe, layout, label="latency 40 ms")
 
 
-@pytest.mark.slow
 def test_100_plants_at_the_paper_speed(capsys):
     layout = ts.row(100)
     s, _ = ts.session(layout)
     probe = ts.drive(s, ts.duration_for(layout))
-    truth = check_clearances(s, probe, layout, label="100 plants")
+    truth, planned = check_clearances(s, probe, layout, label="100 plants")
     summ = s.controller.summary()
     assert summ["passes"] == 100 and summ["faults"] == {} and summ["late"] == 0
     spacing = np.diff([c.x_m for c in layout.crops], prepend=np.nan)
@@ -138,13 +141,16 @@ def test_100_plants_at_the_paper_speed(capsys):
         print(
             f"\n100 plants: true clearance min {truth.min() * 1e3:.1f} mm, 5 % "
             f"{np.percentile(truth, 5) * 1e3:.1f} mm, median {np.median(truth) * 1e3:.1f} mm; "
-            f"least-damage {summ['least_damage']} (spacing needs > 40 rpm: {n_short})"
+            f"least-damage {summ['least_damage']} (spacing needs > 40 rpm: {n_short}); "
+            f"true - planned min {(truth - planned).min() * 1e3:+.1f} mm, max "
+            f"{(truth - planned).max() * 1e3:+.1f} mm"
         )
     assert truth.min() > 0.0
 
 
 @pytest.mark.slow
 def test_full_size_frames():
+    # The vision at the camera's own 640x480 (1 mm/px): about four times the pixels of SCALE.
     layout = ts.row(30, seed=11)
     cam = SimCamera(ts.RIG.camera, layout, period_s=ts.TICK_S, scale=1.0, seed=1)
     s, _ = ts.session(None, source=cam, options={"frame_scale": 1.0})

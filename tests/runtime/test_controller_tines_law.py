@@ -151,11 +151,11 @@ def test_clearances_equal_the_blade_model_at_constant_spin(tl: TineLaw, phase, y
     assert got == pytest.approx(ref, abs=2e-4)  # 192 samples over the window: < 0.2 mm
     # The command record of that motion (one entry per 10 ms tick) gives it too.
     d = np.arange(-0.5, 0.5, V * 0.01)
-    rec = tl.record_clearance(d, phase + w * d / V, np.ones_like(d), y)
+    rec = float(tl.record_clearance(d, phase + w * d / V, np.ones_like(d), y))
     assert rec == pytest.approx(ref, abs=2e-4)
     ok = np.ones_like(d)
     ok[np.argmin(np.abs(d))] = 0.0  # one tick without a phase command inside the window
-    assert math.isnan(tl.record_clearance(d, phase + w * d / V, ok, y))
+    assert tl.record_clearance(d, phase + w * d / V, ok, y) is None  # clearance unknown
 
 
 def test_even_spacing_gets_the_best_phase_for_every_stem(tl: TineLaw):

@@ -298,9 +298,9 @@ class TineLaw:
         )  # fmt: skip
 
     def record_clearance(self, d_rel: np.ndarray, phase: np.ndarray, ok: np.ndarray,
-                         y_m: float) -> float:  # fmt: skip
-        """Clearance of a stem from the commands sent, NaN unless phase commands cover its pass
-        window.
+                         y_m: float) -> Any:  # fmt: skip
+        """Start computing a stem's clearance from the commands sent; None (clearance unknown)
+        unless phase commands cover its pass window. ``float()`` of the result waits for it.
 
         Args:
             d_rel: axis distance each command was meant for, relative to the stem, increasing, m.
@@ -311,6 +311,6 @@ class TineLaw:
         w = self._window
         covered = np.interp(w, d_rel, ok, left=0.0, right=0.0)
         if not bool(np.all(covered > 1.0 - 1e-9)):
-            return math.nan
+            return None
         x = np.append(np.interp(w, d_rel, phase), y_m).astype(self._dtype)
-        return float(self._record_fn(x))
+        return self._record_fn(x)

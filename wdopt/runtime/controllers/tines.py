@@ -161,11 +161,13 @@ class TineController(ControllerBase):
         self._dirty = True
         self._want = False
         self._retry_frames = False
+        self._frame_tick = False
         self._lost: tuple[float, float, float] | None = None  # the reference when it went
         self.stall_s = float(rig.runtime.odometry_stall_s)
         keep = math.ceil((self.stall_s + 0.5) / self.tick_s) + 1  # reaches past a stall's onset
         self._recent: deque[tuple[float, float, float]] = deque(maxlen=keep)  # trusted (t, d, v)
         self._ticks = 0
+        self._retiring: list[tuple[Any, Any]] = []  # (stem, its clearance being computed)
 
     # -- the Controller protocol ----------------------------------------------------------------
     def start(self) -> None:
@@ -214,6 +216,10 @@ class TineController(ControllerBase):
         self._planned = {}
         return self.motor.safe()
 
+    def stop(self, reason: str) -> None:
+        self._log_passes()
+        super().stop(reason)
+
     def summary(self) -> dict[str, Any]:
         clear = [p["clearance_m"] for p in self.passes if p["planned"]]
         out: dict[str, Any] = {"controller": self.name, **self.counts,
@@ -228,6 +234,7 @@ class TineController(ControllerBase):
     # -- one tick ---------------------------------------------------------------------------------
     def control(self, obs: Observation, tools: tuple[str, ...]) -> None:
         self._ticks += 1
+        self._log_passes()
         t, d = obs.t_s, obs.distance_m
         if obs.odometry_fault or not math.isfinite(d):
             if self._lost is None and self._recent:
@@ -259,6 +266,7 @@ class TineController(ControllerBase):
         """Trigger the next frame; take the detections delivered this tick."""
         self._want = self.trigger.update(d + v * self.tick_s).capture
         r = obs.detections
+        self._frame_tick = r is not None or bool(obs.frame_fault)
         bad = bool(obs.frame_fault) or (r is not None and r.status == "bad_frame")
         if bad:
             self._retry_frames = True
@@ -316,7 +324,9 @@ class TineController(ControllerBase):
         if not self.check_ack(TOOL, ack, "tine spin and phase"):
             return
         self.ring.add(d_eff, phi, True)
-        if self._ticks % self.check_every == 0:
+        if self._ticks % self.check_every == 0 and not self._frame_tick:
+            # Not in a tick that ran the vision: on a real clock its command goes out that much
+            # after the odometry was read, and the motor is then ahead of the stale distance.
             self._check_tracking(t, d)
 
     def _profile_at(self, d_m: float) -> tuple[float, float]:
@@ -418,10 +428,19 @@ class TineController(ControllerBase):
         self._dispatch(t, d, v)
 
     def _retire(self, stem: Any) -> None:
-        """A stem's pass is over: its clearance under the commands sent, logged."""
+        """A stem's pass is over: start computing its clearance under the commands sent."""
         dist, phase, ok = self.ring.chronological()
         turns = TWO_PI * math.floor(phase[-1] / TWO_PI)  # keep the numbers small
-        clear = self.law.record_clearance(dist - stem.x_m, phase - turns, ok, stem.y_m)
+        running = self.law.record_clearance(dist - stem.x_m, phase - turns, ok, stem.y_m)
+        self._retiring.append((stem, running))
+
+    def _log_passes(self) -> None:
+        """Log the passes retired last tick, with their clearance (``pass`` events)."""
+        for stem, running in self._retiring:
+            self._log_pass(stem, math.nan if running is None else float(running))
+        self._retiring = []
+
+    def _log_pass(self, stem: Any, clear: float) -> None:
         planned = math.isfinite(clear)
         if not planned:
             self.counts["passed_unplanned"] += 1
