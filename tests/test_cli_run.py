@@ -1,0 +1,64 @@
+"""`wdopt run` and `wdopt replay`: bad sources, ports, rigs and logs get one clear line, exit 2."""
+
+from pathlib import Path
+
+import pytest
+
+from wdopt import cli
+
+RIGS = Path(__file__).resolve().parent.parent / "rigs"
+LI = str(RIGS / "li2015_intrarow.toml")
+
+
+def run(capsys, *argv):
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize(
+    ("source", "words"),
+    [
+        ("hough:3", "unknown kind 'hough'"),
+        ("sim:-1", "SEED must be >= 0"),
+        ("sim:x", "SEED must be an integer"),
+        ("folder:/no/such/folder", "/no/such/folder"),
+        ("video:/no/such.avi", "/no/such.avi"),
+        ("camera:x", "camera:N needs an integer N"),
+        ("folder:", "expected sim[:SEED]"),
+    ],
+)
+def test_bad_sources_get_one_line_and_exit_2(capsys, source, words):
+    code, out, err = run(capsys, "run", "--rig", LI, "--source", source, "--duration", "0.1")
+    assert code == 2
+    assert err.startswith("wdopt: error: --source") and words in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_a_bad_port_gets_one_line_and_exit_2(capsys):
+    code, _, err = run(
+        capsys, "run", "--rig", LI, "--serial", "/dev/no-such-tty", "--duration", "1"
+    )
+    assert code == 2
+    assert err.startswith("wdopt: error: --serial /dev/no-such-tty: cannot open the port")
+    assert err.count("\n") == 1
+
+
+def test_bad_rigs_get_one_line_and_exit_2(capsys, tmp_path):
+    code, _, err = run(capsys, "run", "--rig", str(tmp_path / "nope.toml"))
+    assert code == 2 and "nope.toml: no such rig file" in err
+    text = Path(LI).read_text()
+    blade = text.index("[blade]")
+    no_tool = tmp_path / "no_tool.toml"
+    no_tool.write_text(text[:blade] + text[text.index("[hitch]") :])
+    code, _, err = run(capsys, "run", "--rig", str(no_tool))
+    assert code == 2 and "no_tool.toml: no controller for this rig" in err
+
+
+def test_replay_of_a_file_that_is_not_a_run_log(capsys, tmp_path):
+    log = tmp_path / "x.jsonl"
+    log.write_text('{"kind": "obs", "t_s": 0}\nnot json\n')
+    code, _, err = run(capsys, "replay", str(log))
+    assert code == 2 and "x.jsonl: no start record" in err
+    code, _, err = run(capsys, "replay", str(tmp_path / "none.jsonl"))
+    assert code == 2 and "none.jsonl" in err
