@@ -57,6 +57,9 @@ class Runner:
             the rig's [control] processing_latency, else 0).
         moving: whether the machine should move all the time (odometry stall check); default: it
             has no stop-and-go platform.
+        frame_shape: (height, width) a frame must have (default: the rig camera's image size); a
+            frame of another size is corrupt (a torn frame would otherwise misplace every plant).
+        keep_timings: keep each tick's work time in ``stats`` (the benchmarks read them).
     """
 
     def __init__(
@@ -71,6 +74,7 @@ class Runner:
         timer: Callable[[], float] = time.perf_counter,
         processing_latency_s: float | None = None,
         moving: bool | None = None,
+        frame_shape: tuple[int, int] | None = None,
         keep_timings: bool = True,
     ) -> None:
         rt = rig.runtime
@@ -88,7 +92,10 @@ class Runner:
         self.odometry = OdometryMonitor(
             jump_m=float(rt.odometry_jump_m), stall_s=float(rt.odometry_stall_s), moving=moving
         )
-        self.frames = FrameMonitor(max_age_s=float(rt.frame_max_age_s))
+        if frame_shape is None and rig.camera is not None:
+            cam = rig.camera
+            frame_shape = (int(cam.image_height_px), int(cam.image_width_px))
+        self.frames = FrameMonitor(max_age_s=float(rt.frame_max_age_s), shape=frame_shape)
         self.stats = RunStats()
         self.keep_timings = keep_timings
         self._overrun_s = 0.0
@@ -127,7 +134,9 @@ class Runner:
         frame_fault = ""
         vision_s = 0.0
         if self.source is not None and self.controller.wants_frame(t):
+            v0 = self.timer()
             frame = self.source.read(t, reading.distance_m)
+            vision_s += self.timer() - v0  # the camera's time (a simulated one renders), not ours
             if frame is not None:
                 self.stats.frames += 1
                 frame_fault = self.frames.check(frame, t)
@@ -135,7 +144,7 @@ class Runner:
                     d_capture = self._distance_at(frame.t_s)
                     v0 = self.timer()
                     result = self.controller.detect(frame.image, distance_m=d_capture)  # type: ignore[arg-type]
-                    vision_s = self.timer() - v0
+                    vision_s += self.timer() - v0
                     self._due.append(
                         (frame.t_s + self.processing_latency_s, frame.t_s, d_capture, result)
                     )
