@@ -1,0 +1,184 @@
+"""The laser gimbal controller (Xiong 2017) in closed loop on simulated hardware, virtual time.
+
+The issue's scenario: a 1.2 m tray of 36 weeds stepped in 200 mm steps. The rig's platform step
+is the paper's 214 mm, 14 mm longer than the gimbals' 200 mm coverage along travel, which leaves
+strips no stop reaches; the tests run the issue's 200 mm through the controller's ``step_m``
+option (the platform steps what it is told) and the rig's own step once, to see the strips'
+weeds reported as missed. The tray lies where the coverage area of the first stop begins
+(x = -0.1 m), so with 200 mm steps every weed is reachable.
+
+Checks come from the simulated devices' own records, not from the controller: every laser
+interval of ``SimLaser.intervals``, the aim of its ``SimGimbal`` sampled every tick while on, the
+true weed positions, and the ``SimPlatform`` moves. Pointing tolerance 2 mm: the gimbal's
+quantisation misses by 0.43 mm at worst (wdopt.models.gimbal), the odometry's encoder ticks by
+0.5 mm, and the tray's smallest weed has an 8 mm radius.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from laser_support import Probe, TruthSource, tray, truth_detect
+from laser_support import check_lasing as support_check
+
+from wdopt import rigs
+from wdopt.models.gimbal import is_reachable
+from wdopt.plan.planner import Settings, order_targets, split_by_position
+from wdopt.runtime.controllers import controller_for
+from wdopt.runtime.controllers._laser_law import PlanLaw
+from wdopt.runtime.events import Events
+from wdopt.runtime.replay import replay
+from wdopt.runtime.session import open_session
+
+ROOT = Path(__file__).resolve().parents[2]
+RIG = rigs.load(ROOT / "rigs" / "xiong2017_laser.toml")
+STEP_M = 0.2
+TOL_M = 0.002
+DWELL_S = float(RIG.laser.dwell_s)
+TICK_S = RIG.runtime.tick_s
+PAPER_TRAY_S = 41.31  # Xiong 2017 Table 1: mean of six one-tray runs, 36 weeds
+
+
+def _never_late() -> float:
+    """A tick timer that reads 0: the closed-loop tests check control, not this VM's speed."""
+    return 0.0
+
+
+def run_tray(plants, *, options=None, log_path=None, source=None, vision=False,
+             timer=_never_late, duration_s=60.0, prepare=None):  # fmt: skip
+    """Run the controller over ``plants`` until it finishes; return (session, probe).
+
+    ``vision`` False: the truth stands in for the camera and the pipeline (laser_support).
+    """
+    opts = {"step_m": STEP_M, **(options or {})}
+    s = open_session(RIG, source=source or TruthSource(), options=opts, log_path=log_path,
+                     timer=timer)  # fmt: skip
+    if not vision:
+        s.controller.detect = truth_detect(plants, s.hardware.platform)
+    if prepare is not None:
+        prepare(s)
+    probe = Probe(s.hardware, stop=lambda: s.controller.finished)
+    s.runner.run(duration_s=duration_s, until=probe)
+    s.close()
+    return s, probe
+
+
+def check_lasing(s, probe, plants, *, once=True):
+    return support_check(s, probe, plants, tol_m=TOL_M, once=once)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_tray_every_weed_lased_once_for_its_dwell(seed):
+    plants = tray(seed=seed)
+    s, probe = run_tray(plants)
+    c = s.controller
+    _, reach = check_lasing(s, probe, plants)
+    assert len(reach) == 36
+    summary = c.summary()
+    assert c.finished and summary["treated"] == 36 and summary["missed"] == 0
+    assert summary["refused"] == 0 and summary["interrupted"] == 0 and summary["faults"] == {}
+    assert sum(len(laser.intervals) for laser in s.hardware.lasers) == 36
+    moves = s.hardware.platform.moves
+    assert len(moves) == summary["moves"] == 5  # stops at 0, 0.2, ..., 1.0 m cover [-0.1, 1.1]
+    assert all(math.isclose(v * (t1 - t0), STEP_M) for t0, t1, v, _ in moves)
+    # The platform never moved while a laser was on.
+    for laser in s.hardware.lasers:
+        for a, b in laser.intervals:
+            assert all(b <= t0 + 1e-9 or a >= t1 - 1e-9 for t0, t1, _, _ in moves)
+    # The two gimbals worked in parallel: their dwells overlap in time.
+    left, right = (laser.intervals for laser in s.hardware.lasers)
+    overlap = sum(max(0.0, min(b, d) - max(a, c)) for a, b in left for c, d in right)
+    assert overlap > 0.25 * 18 * DWELL_S
+
+
+def test_tray_time_against_the_paper():
+    """The tray takes the platform's five steps plus, per stop, the busier gimbal's dwells and
+    moves: well under the paper's 41.31 s, whose gimbals waited on MATLAB, the serial line and
+    the 0.12 s colour segmentation of every frame (module docstring of the report)."""
+    plants = tray(seed=0)
+    s, _ = run_tray(plants)
+    c = s.controller
+    t_tray = c.finished_t_s
+    platform_s = sum(t1 - t0 for t0, t1, _, _ in s.hardware.platform.moves)
+    assert math.isclose(platform_s, 5 * STEP_M / s.hardware.platform.speed)
+    stops: dict[int, list[int]] = {}
+    for h in c.hits:
+        stop = round((h["world_m"][0] - h["machine_m"][0]) / STEP_M)
+        stops.setdefault(stop, [0, 0])[h["gimbal"]] += 1
+    dwell_bound = sum(max(n) for n in stops.values()) * DWELL_S
+    assert platform_s + dwell_bound <= t_tray
+    # Each weed costs its dwell plus a move, a settle and at most three ticks of waiting.
+    move_s = math.radians(60.0) / float(RIG.gimbals[0].speed_rad_per_s)
+    per_weed = DWELL_S + move_s + RIG.runtime.gimbal_settle_s + 3 * TICK_S
+    assert t_tray <= platform_s + sum(max(n) for n in stops.values()) * per_weed + 6 * 3 * TICK_S
+    assert t_tray < 0.75 * PAPER_TRAY_S
+
+
+def test_rig_step_214mm_leaves_strips_reported_missed():
+    plants = tray(seed=0)
+    s, probe = run_tray(plants, options={"step_m": None})
+    c = s.controller
+    assert c.step_m == pytest.approx(0.214)
+    assert c.coverage_gap_m == pytest.approx(0.014)
+    assert s.events.counts["coverage_gap"] == 1
+    _, reach = check_lasing(s, probe, plants)
+    weeds = [k for k, p in enumerate(plants) if p.cls == "weed"]
+    unreached = [k for k in weeds if k not in reach]
+    summary = c.summary()
+    assert summary["treated"] == len(reach)
+    assert unreached
+    # A weed in a strip is seen behind the coverage area at the next stop: reported missed.
+    stops = [0.0] + [x0 + v * (t1 - t0) for t0, t1, v, x0 in s.hardware.platform.moves]
+    seen_behind = [k for k in unreached if any(p - 0.24 <= plants[k].x_m < p - 0.1 for p in stops)]
+    assert summary["missed"] == len(seen_behind) == len(unreached)
+
+
+def test_replay_gives_the_same_calls(tmp_path):
+    plants = tray(seed=1)
+    log = tmp_path / "run.jsonl"
+    s, _ = run_tray(plants, log_path=log)
+    assert s.controller.summary()["treated"] == 36
+    report = replay(log)
+    assert report.calls_logged > 1000
+    assert report.same, report.mismatches[:3]
+
+
+def test_law_matches_the_planner():
+    """The compiled law gives the planner's split (split_by_position) and order (order_targets),
+    and angles on the servo step aiming within the tolerance inside the coverage area."""
+    rng = np.random.default_rng(3)
+    gimbals = list(RIG.gimbals)
+    for method, capacity, sizes in (("segmentation", 32, (1, 5, 13, 31)), ("follow-x", 8, (3, 8))):
+        law = PlanLaw(tuple(gimbals), dwell_s=DWELL_S, tolerance_m=TOL_M, capacity=capacity,
+                      method=method, settings=Settings())  # fmt: skip
+        assert law.buckets == ((8, 16, 32) if capacity == 32 else (8,))
+        for n in sizes:
+            pts = np.column_stack([rng.uniform(-0.12, 0.12, n), rng.uniform(-0.32, 0.32, n)])
+            plan = law(pts)
+            owner = split_by_position(gimbals, pts)
+            np.testing.assert_array_equal(plan.owner, owner)
+            for i, g in enumerate(gimbals):
+                idx = np.flatnonzero(owner == i)
+                order, _ = order_targets(g, pts[idx], method, Settings(), dwell_s=DWELL_S)
+                np.testing.assert_array_equal(plan.orders[i], idx[order])
+                steps = plan.angles_rad[i] / float(g.step_rad)
+                np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
+                miss = np.linalg.norm(plan.aim_m[i] - pts[plan.orders[i]], axis=1)
+                assert np.all(miss <= 0.43e-3)
+                assert np.all(plan.aim_ok[i] == np.asarray(is_reachable(g, plan.aim_m[i])))
+            assert plan.finite.all()
+
+
+def test_bad_options_name_the_field():
+    s = open_session(RIG, source=None)
+    for opts, msg in (
+        ({"step_m": -0.2}, "step_m must be finite and > 0 m, got -0.2"),
+        ({"method": "best"}, "method must be one of"),
+        ({"capacity": 0}, "capacity must be an integer >= 1, got 0"),
+        ({"pointing_tolerance_m": math.nan}, "pointing_tolerance_m must be finite"),
+    ):
+        with pytest.raises(ValueError, match=msg):
+            controller_for(RIG, s.devices, Events(), **opts)
