@@ -5,19 +5,21 @@ what the lasers did against the truth.
 The truth source stands in for the camera and the vision pipeline where a test is about control
 (faults, interlock), so it runs in milliseconds: each frame is a small textured image the run
 loop's frame checks accept, and the controller's ``detect`` is replaced by :func:`truth_detect`,
-which returns the layout's plants in the machine frame at the capture's odometry distance (what a
-perfect pipeline would see). Frame faults are injected as the simulated camera does: ``missing``
-(no image), ``corrupt`` (half an image), ``black``, ``late`` (a capture 0.3 s old).
+which returns the layout's plants in the machine frame where the simulated platform really is
+(what a perfect pipeline would see). Frame faults are injected as the simulated camera does:
+``missing`` (no image), ``corrupt`` (half an image), ``black``, ``late`` (a capture 0.3 s old).
+The closed-loop tests with the simulated camera and the rig's pipeline are in
+``test_controller_laser.py``.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from wdopt.runtime.field import tray as field_tray
 from wdopt.runtime.frames import Frame
 from wdopt.vision.frame import FrameResult, Plant
 from wdopt.vision.synthetic import GroundPlant
@@ -25,23 +27,10 @@ from wdopt.vision.synthetic import GroundPlant
 FAULTS = ("missing", "corrupt", "black", "late")
 
 
-def tray(*, seed: int, start_m: float = -0.1, length_m: float = 1.2, weeds: int = 36,
-         width_m: float = 0.6) -> list[GroundPlant]:  # fmt: skip
-    """Xiong 2017's tray: ``weeds`` isolated weeds (8-15 mm, >= 30 mm apart) and 4 crops, world
-    frame, x in [start_m, start_m + length_m], y in +-width_m / 2."""
-    rng = np.random.default_rng(seed)
-    crops = [GroundPlant(start_m + (k + 0.5) * length_m / 4, (1 if k % 2 else -1) * width_m / 4,
-                         0.05, 5, "crop") for k in range(4)]  # fmt: skip
-    out: list[GroundPlant] = []
-    while len(out) < weeds:
-        r = float(rng.uniform(0.008, 0.015))
-        x = float(rng.uniform(start_m + r, start_m + length_m - r))
-        y = float(rng.uniform(-width_m / 2 + r, width_m / 2 - r))
-        if all(math.hypot(x - c.x_m, y - c.y_m) > c.radius_m + r + 0.01 for c in crops) and all(
-            math.hypot(x - q.x_m, y - q.y_m) > 0.03 for q in out
-        ):
-            out.append(GroundPlant(x, y, r, 3, "weed", float(rng.uniform(0, 6.3))))
-    return crops + out
+def tray(*, seed: int, length_m: float = 1.2, weeds: int = 36) -> list[GroundPlant]:
+    """Xiong 2017's tray (:func:`wdopt.runtime.field.tray`: 36 isolated weeds, 4 crops, 0.6 m
+    wide), placed where the first stop's coverage area begins (world x = -0.1 m)."""
+    return list(field_tray(seed=seed, start_m=-0.1, length_m=length_m, weeds=weeds).plants)
 
 
 @dataclass

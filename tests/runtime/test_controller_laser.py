@@ -30,8 +30,10 @@ from wdopt.plan.planner import Settings, order_targets, split_by_position
 from wdopt.runtime.controllers import controller_for
 from wdopt.runtime.controllers._laser_law import PlanLaw
 from wdopt.runtime.events import Events
+from wdopt.runtime.field import FieldLayout
 from wdopt.runtime.replay import replay
 from wdopt.runtime.session import open_session
+from wdopt.runtime.sources import FolderSource, SimCamera, record_frames
 
 ROOT = Path(__file__).resolve().parents[2]
 RIG = rigs.load(ROOT / "rigs" / "xiong2017_laser.toml")
@@ -134,6 +136,65 @@ def test_rig_step_214mm_leaves_strips_reported_missed():
     stops = [0.0] + [x0 + v * (t1 - t0) for t0, t1, v, x0 in s.hardware.platform.moves]
     seen_behind = [k for k in unreached if any(p - 0.24 <= plants[k].x_m < p - 0.1 for p in stops)]
     assert summary["missed"] == len(seen_behind) == len(unreached)
+
+
+class Recorder:
+    """A frame source that keeps what it returned (for record_frames)."""
+
+    def __init__(self, source):
+        self.source, self.frames = source, []
+
+    def read(self, t_s, distance_m):
+        frame = self.source.read(t_s, distance_m)
+        if frame is not None:
+            self.frames.append(frame)
+        return frame
+
+    def close(self):
+        self.source.close()
+
+
+@pytest.fixture(scope="module")
+def camera_run():
+    """The tray through the simulated camera and the rig's own pipeline (no truth stand-in)."""
+    layout = FieldLayout.from_rig(RIG, seed=2, start_m=-0.1)
+    plants = list(layout.plants)
+    camera = SimCamera.from_rig(RIG, layout, seed=2)
+
+    def record(s):
+        s.runner.source = Recorder(s.runner.source)
+
+    s, probe = run_tray(plants, source=camera, vision=True, prepare=record)
+    return s, probe, plants
+
+
+def test_tray_through_the_simulated_camera_and_the_pipeline(camera_run):
+    s, probe, plants = camera_run
+    _, reach = check_lasing(s, probe, plants)
+    assert len(reach) == 36
+    summary = s.controller.summary()
+    assert summary["treated"] == 36 and summary["frames"] == summary["stops"] == 6
+    # Each frame was captured with the platform stopped, after the stop it was planned at.
+    moving = s.hardware.platform.moves
+    frames = s.runner.source.frames
+    assert len(frames) == 6
+    assert all(not (t0 <= f.t_s <= t1) for f in frames for t0, t1, _, _ in moving)
+    # The pipeline's weeds land within a millimetre of the true ones (aim error: + quantisation).
+    worst = max(
+        min(math.hypot(h["world_m"][0] - p.x_m, h["world_m"][1] - p.y_m) for p in plants)
+        for h in s.controller.hits
+    )
+    assert worst < 1e-3
+
+
+def test_recorded_frames_replay_through_a_folder(camera_run, tmp_path):
+    s, _, plants = camera_run
+    record_frames(tmp_path / "frames", s.runner.source.frames)
+    s2, probe2 = run_tray(plants, source=FolderSource(tmp_path / "frames"), vision=True)
+    check_lasing(s2, probe2, plants)
+    assert s2.controller.hits == s.controller.hits
+    for a, b in zip(s.hardware.lasers, s2.hardware.lasers, strict=True):
+        assert a.intervals == b.intervals
 
 
 def test_replay_gives_the_same_calls(tmp_path):

@@ -13,10 +13,10 @@ The static weeding strategy of Xiong et al. 2017 (sec. 2.2, Fig. 13) on the shar
    the planner's split (nearest gimbal that reaches a weed) and order (``segmentation`` by
    default), servo angles snapped to the servo step, and the check that those angles aim inside
    the coverage area within ``pointing_tolerance_m`` of the weed.
-4. **Treat.** The gimbals work in parallel, each through its own queue: command the angles, wait
-   until the gimbal reports them settled, laser on, off after ``[laser] dwell`` on the
-   observation clock, next weed (the paper's Fig. 8: the next target is released when the
-   previous exposure ends).
+4. **Treat.** The gimbals work in parallel, each through its own queue (:mod:`._laser_treat`):
+   command the angles, wait until the gimbal reports them settled, laser on, off after
+   ``[laser] dwell`` on the observation clock, next weed (the paper's Fig. 8: the next target is
+   released when the previous exposure ends).
 5. **Step.** When every gimbal is done and every laser is off, the platform steps by
    ``step_m`` (default ``[platform] step``) and the cycle repeats; when a frame shows no
    untreated weed at or ahead of the coverage area (``finish_when_clear``) the run is finished
@@ -68,6 +68,7 @@ import numpy as np
 
 from wdopt._numeric import scalar
 from wdopt.runtime.controller import ControllerBase
+from wdopt.runtime.controllers import _laser_treat
 from wdopt.runtime.controllers._laser_book import METHODS, GimbalWork, Target, WeedBook
 from wdopt.runtime.devices import Ack
 from wdopt.runtime.interlock import Verdict, laser_may_fire
@@ -81,8 +82,6 @@ if TYPE_CHECKING:
 
 # Below this trusted odometry speed the platform counts as standing, m/s.
 STOPPED_SPEED_M_PER_S = 0.002
-# Slack on comparisons of clock times (ticks are sums of floats), seconds.
-_EPS_S = 1e-9
 
 
 def _positive(name: str, value: Any, unit: str) -> float:
@@ -119,6 +118,10 @@ class LaserController(ControllerBase):
         hits: one dict per treated weed: world and machine position, gimbal, laser on and off
             times.
         finished: the run is done (``finish_when_clear``); ``finished_t_s`` when.
+        platform_ok: this tick, the platform reports it is stopped, the odometry agrees and
+            neither has a fault (the interlock's ``platform_stopped``).
+        half_step_rad: per gimbal, half its servo step: how close the reported angles must be to
+            the planned ones to count as settled on the target.
     """
 
     name = "laser"
@@ -177,7 +180,7 @@ class LaserController(ControllerBase):
         self._x_lo = min(scalar(g.reach_x_min_m) for g in rig.gimbals)
         self._x_hi = max(scalar(g.reach_x_max_m) for g in rig.gimbals)
         self.coverage_gap_m = max(self.step_m - (self._x_hi - self._x_lo), 0.0)
-        self._half_step = [0.5 * scalar(g.step_rad) for g in rig.gimbals]
+        self.half_step_rad = [0.5 * scalar(g.step_rad) for g in rig.gimbals]
         p = rig.platform
         step_time = p.step_time_s or (p.step_m / p.speed_max_m_per_s if p.speed_max_m_per_s
                                       else 1.0)  # fmt: skip
@@ -196,7 +199,7 @@ class LaserController(ControllerBase):
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
         self._ahead = 0
         self._stopped = False
-        self._platform_ok = False
+        self.platform_ok = False
         self._in_tick = False
         self._offset_m: float | None = None  # odometry minus platform position
         self._odometry_ok = False
@@ -256,7 +259,7 @@ class LaserController(ControllerBase):
         return laser_may_fire(
             gimbal_settled=live and w.settled_on_target,
             target_in_reach=live and t is not None and t.aim_ok and w.phase in ("move", "fire"),
-            platform_stopped=live and self._platform_ok,
+            platform_stopped=live and self.platform_ok,
             link_ok=live and not self.is_safe(w.tool) and not self.is_safe("platform"),
         )
 
@@ -268,7 +271,7 @@ class LaserController(ControllerBase):
             return self.devices.platform.safe()
         w = self._by_tool[tool]
         if w.phase == "fire":
-            self._interrupt(w, "fault")
+            _laser_treat.interrupt(self, w, "fault")
         else:
             w.requeue()
         ack = self.devices.lasers[w.index].safe()
@@ -321,7 +324,7 @@ class LaserController(ControllerBase):
             return
         ok = set(tools)
         v = obs.speed_m_per_s
-        self._platform_ok = (self._stopped and "platform" in ok and math.isfinite(v)
+        self.platform_ok = (self._stopped and "platform" in ok and math.isfinite(v)
                              and abs(v) <= STOPPED_SPEED_M_PER_S)  # fmt: skip
         self._in_tick = True
         try:
@@ -349,7 +352,7 @@ class LaserController(ControllerBase):
         det = obs.detections
         if det is None or det.status == "bad_frame" or obs.frame_t_s is None:
             return
-        if obs.frame_t_s < self._stop_t_s - _EPS_S:
+        if obs.frame_t_s < self._stop_t_s - _laser_treat.EPS_S:
             return  # captured before this stop
         d, now = obs.frame_distance_m, obs.distance_m
         if d is None or not (math.isfinite(d) and math.isfinite(now)):
@@ -458,90 +461,11 @@ class LaserController(ControllerBase):
         self.phase, self._t_step_s, self._seen_moving = "step", obs.t_s, False
 
     def _gimbal_tick(self, w: GimbalWork, t_s: float) -> None:
-        i = w.index
-        if w.phase == "idle":
-            if not w.queue:
-                return
-            nxt = w.queue.popleft()
-            w.current = nxt
-            ack = self.devices.gimbals[i].command(*nxt.angles_rad)
-            if not self.check_ack(w.tool, ack, "gimbal command"):
-                return
-            if ack.refused or ack.clipped:
-                why = f"refused: {ack.refused}" if ack.refused else "clipped"
-                self._abandon(w, t_s, f"gimbal command {why}")
-                return
-            w.phase, w.t_cmd_s, w.settled_on_target = "move", t_s, False
-            return
-        target = w.current
-        assert target is not None
-        gimbal = self.devices.gimbals[i]
-        settled = bool(gimbal.is_settled())
-        a = gimbal.angles_rad()
-        h = self._half_step[i]
-        w.settled_on_target = (settled and abs(a[0] - target.angles_rad[0]) <= h
-                               and abs(a[1] - target.angles_rad[1]) <= h)  # fmt: skip
-        laser = self.devices.lasers[i]
-        if w.phase == "move":
-            if w.settled_on_target and self.verdict(i):
-                ack = laser.on()
-                if ack.refused:
-                    self.counts["refused"] += 1
-                    self.events.write("laser_refused", t_s=t_s, tool=w.tool, reason=ack.refused)
-                elif self.check_ack(w.tool, ack, "laser on"):
-                    w.phase, w.t_on_s = "fire", t_s
-                    return
-                else:
-                    return
-            if not self._platform_ok or self.is_safe("platform"):
-                w.t_cmd_s = t_s  # waiting for the platform, not for this gimbal: no timeout
-            elif t_s - w.t_cmd_s > self.settle_timeout_s + _EPS_S:
-                self._abandon(
-                    w,
-                    t_s,
-                    "not settled on the target in time"
-                    if not w.settled_on_target
-                    else "laser refused until the timeout",
-                )
-            return
-        verdict = self.verdict(i)
-        if not verdict:
-            self._interrupt(w, verdict.reason)
-            self.check_ack(w.tool, laser.off(), "laser off")
-        elif t_s - w.t_on_s >= self.dwell_s - _EPS_S:
-            self.hits.append({"world_m": target.world_m, "machine_m": target.machine_m,
-                              "gimbal": i, "t_on_s": w.t_on_s, "t_off_s": t_s,
-                              "aim_m": target.aim_m})  # fmt: skip
-            self.book.add_treated(target.world_m)
-            self.events.write("treated", t_s=t_s, tool=w.tool, world_m=list(target.world_m),
-                              dwell_s=t_s - w.t_on_s)  # fmt: skip
-            w.current, w.phase, w.settled_on_target = None, "idle", False
-            self.check_ack(w.tool, laser.off(), "laser off")
-
-    def _interrupt(self, w: GimbalWork, reason: str) -> None:
-        """A dwell cut short: not a hit; treat the weed again with a full dwell, or give up."""
-        target = w.current
-        assert target is not None
-        self.counts["interrupted"] += 1
-        self.partial_doses_s.append(max(self.t_s - w.t_on_s, 0.0))
-        target.interrupts += 1
-        self.events.write("dwell_interrupted", t_s=self.t_s, tool=w.tool, reason=reason,
-                          world_m=list(target.world_m), on_s=self.t_s - w.t_on_s)  # fmt: skip
-        if target.interrupts > self.max_interrupts:
-            self._abandon(w, self.t_s, f"{target.interrupts} dwells interrupted")
-        else:
-            w.requeue()
-
-    def _abandon(self, w: GimbalWork, t_s: float, why: str) -> None:
-        target = w.current
-        assert target is not None
-        self.book.note(self.book.abandoned, target.world_m)
-        self.events.write("target_abandoned", t_s=t_s, tool=w.tool, reason=why,
-                          world_m=list(target.world_m))  # fmt: skip
-        w.current, w.phase, w.settled_on_target = None, "idle", False
+        _laser_treat.gimbal_tick(self, w, t_s)
 
     # --- reporting ------------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:
+        """Counts of the run (JSON-ready: None where a time does not exist yet)."""
         b = self.book
         on_s = [h["t_off_s"] - h["t_on_s"] for h in self.hits]
         return {
@@ -553,10 +477,10 @@ class LaserController(ControllerBase):
             "missed": len(b.missed),
             "unreachable": len(b.unreachable),
             "abandoned": len(b.abandoned),
-            "partial_dose_s": sum(self.partial_doses_s),
-            "dwell_s_min": min(on_s, default=math.nan),
+            "partial_dose_s": float(sum(self.partial_doses_s)),
+            "dwell_s_min": min(on_s) if on_s else None,
             "finished": self.finished,
-            "finished_t_s": self.finished_t_s,
+            "finished_t_s": self.finished_t_s if self.finished else None,
             "faults": dict(self.events.faults),
             "safe_entries": len(self.safe_entries),
         }
