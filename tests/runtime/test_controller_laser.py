@@ -16,6 +16,7 @@ quantisation misses by 0.43 mm at worst (wdopt.models.gimbal), the odometry's en
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -33,7 +34,7 @@ from wdopt.runtime.events import Events
 from wdopt.runtime.field import FieldLayout
 from wdopt.runtime.replay import replay
 from wdopt.runtime.session import open_session
-from wdopt.runtime.sources import FolderSource, SimCamera, record_frames
+from wdopt.runtime.sources import FRAME_FAULTS, FolderSource, SimCamera, record_frames
 
 ROOT = Path(__file__).resolve().parents[2]
 RIG = rigs.load(ROOT / "rigs" / "xiong2017_laser.toml")
@@ -82,6 +83,7 @@ def test_tray_every_weed_lased_once_for_its_dwell(seed):
     summary = c.summary()
     assert c.finished and summary["treated"] == 36 and summary["missed"] == 0
     assert summary["refused"] == 0 and summary["interrupted"] == 0 and summary["faults"] == {}
+    assert summary["step_mismatches"] == summary["step_timeouts"] == summary["replans"] == 0
     assert sum(len(laser.intervals) for laser in s.hardware.lasers) == 36
     moves = s.hardware.platform.moves
     assert len(moves) == summary["moves"] == 5  # stops at 0, 0.2, ..., 1.0 m cover [-0.1, 1.1]
@@ -197,6 +199,57 @@ def test_recorded_frames_replay_through_a_folder(camera_run, tmp_path):
         assert a.intervals == b.intervals
 
 
+@pytest.mark.parametrize("kind", FRAME_FAULTS)
+def test_simulated_camera_faults_at_a_stop(kind):
+    """The camera fails for the first 0.3 s after the platform reaches its second stop: no plan
+    and no laser until a good frame, the fault counted, then the stop treated as usual."""
+    layout = FieldLayout.from_rig(RIG, seed=2, start_m=-0.1)
+    camera = SimCamera.from_rig(RIG, layout, seed=2)
+    s = open_session(RIG, source=camera, options={"step_m": STEP_M}, timer=_never_late)
+    c, platform = s.controller, s.hardware.platform
+    window: dict[str, float] = {}
+
+    def script() -> bool:
+        if platform.moves and "from" not in window:
+            t1 = platform.moves[0][1]
+            window["from"], window["until"] = t1, t1 + 0.3
+            camera.fail(kind, from_s=t1, until_s=t1 + 0.3)
+        return (
+            "from" in window
+            and c.counts["stops"] == 2
+            and c.phase == "treat"
+            and any(
+                laser.intervals and laser.intervals[-1][0] > window["until"]
+                for laser in s.hardware.lasers
+            )
+        )
+
+    s.runner.run(duration_s=10.0, until=script)
+    s.close()
+    assert s.events.faults["frame"] >= 1
+    assert [k for k in camera.captures if k.fault == kind]
+    t_fault = next(t for t, _, why in c.safe_entries if "frame" in why)
+    assert window["from"] <= t_fault < window["until"]
+    for laser in s.hardware.lasers:
+        assert not [a for a, _ in laser.intervals if window["from"] <= a < window["until"]]
+    # The stop's plan came from a good frame captured after the fault window.
+    assert c.counts["stops"] == 2 and c.counts["frames"] == 2
+
+
+def test_a_platform_that_steps_short_is_reported_and_the_tray_still_covered():
+    def short_steps(s):
+        sim = s.hardware.platform
+        step = sim.step
+        sim.step = lambda length_m=None: step(0.85 * (length_m or STEP_M))
+
+    plants = tray(seed=0)
+    s, probe = run_tray(plants, prepare=short_steps)
+    summary = s.controller.summary()
+    assert summary["step_mismatches"] == summary["moves"] >= 6
+    _, reach = check_lasing(s, probe, plants)
+    assert len(reach) == summary["treated"] == 36
+
+
 def test_replay_gives_the_same_calls(tmp_path):
     plants = tray(seed=1)
     log = tmp_path / "run.jsonl"
@@ -231,6 +284,15 @@ def test_law_matches_the_planner():
                 assert np.all(miss <= 0.43e-3)
                 assert np.all(plan.aim_ok[i] == np.asarray(is_reachable(g, plan.aim_m[i])))
             assert plan.finite.all()
+
+
+def test_summary_is_json_before_the_end():
+    plants = tray(seed=0)
+    s, _ = run_tray(plants, duration_s=1.0)
+    summary = s.controller.summary()
+    assert not summary["finished"] and summary["finished_t_s"] is None
+    assert summary["treated"] >= 1 and summary["dwell_s_min"] == pytest.approx(DWELL_S)
+    json.dumps(summary, allow_nan=False)
 
 
 def test_bad_options_name_the_field():

@@ -82,6 +82,9 @@ if TYPE_CHECKING:
 
 # Below this trusted odometry speed the platform counts as standing, m/s.
 STOPPED_SPEED_M_PER_S = 0.002
+# A step whose odometry advance is off the commanded length by more than this fraction (or the
+# odometry tolerance) is reported.
+STEP_SLACK = 0.05
 
 
 def _positive(name: str, value: Any, unit: str) -> float:
@@ -179,6 +182,8 @@ class LaserController(ControllerBase):
         self.book = WeedBook(_positive("match_radius_m", match_radius_m, "m"))
         self._x_lo = min(scalar(g.reach_x_min_m) for g in rig.gimbals)
         self._x_hi = max(scalar(g.reach_x_max_m) for g in rig.gimbals)
+        self._y_lo = min(scalar(g.reach_y_min_m) for g in rig.gimbals)
+        self._y_hi = max(scalar(g.reach_y_max_m) for g in rig.gimbals)
         self.coverage_gap_m = max(self.step_m - (self._x_hi - self._x_lo), 0.0)
         self.half_step_rad = [0.5 * scalar(g.step_rad) for g in rig.gimbals]
         p = rig.platform
@@ -194,6 +199,8 @@ class LaserController(ControllerBase):
         self.phase = "step"
         self._seen_moving = True  # the platform at start counts as arrived
         self._t_step_s = 0.0
+        self._d_step_start = math.nan
+        self._step_cut = False
         self._stop_t_s = -math.inf
         self._d_capture = math.nan
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
@@ -208,7 +215,8 @@ class LaserController(ControllerBase):
         self.hits: list[dict[str, Any]] = []
         self.partial_doses_s: list[float] = []
         self.counts = {"stops": 0, "moves": 0, "frames": 0, "interrupted": 0, "refused": 0,
-                       "step_timeouts": 0, "plans": 0, "replans": 0}  # fmt: skip
+                       "step_timeouts": 0, "step_mismatches": 0, "plans": 0,
+                       "replans": 0}  # fmt: skip
 
     # --- start-up -------------------------------------------------------------------------
     def start(self) -> None:
@@ -239,10 +247,20 @@ class LaserController(ControllerBase):
                 self.fault(tool, "actuator", "safe state at start not acknowledged")
 
     def detect(self, image: np.ndarray, *, distance_m: float) -> FrameResult:
-        """Run the rig's vision pipeline on one frame."""
-        if self._pipeline is None:
+        """Run the rig's vision pipeline on one frame; a frame of another size than the rig
+        camera's is a bad frame (a torn transfer: a pipeline would rescale it and misplace every
+        weed by the ratio, and the lasers would aim there)."""
+        from wdopt.vision.frame import FrameResult
+
+        cam = self.rig.camera
+        if self._pipeline is None or cam is None:
             raise RuntimeError(f"{self.rig.source}: no vision pipeline (no [camera], or not "
                                "started)")  # fmt: skip
+        want = (int(cam.image_height_px), int(cam.image_width_px))
+        shape = getattr(image, "shape", ())
+        if tuple(shape[:2]) != want:
+            return FrameResult("bad_frame", message=f"frame corrupt: shape {shape}, the "
+                               f"camera's is {want[0]}x{want[1]} px")  # fmt: skip
         return self._pipeline.process(image)
 
     def wants_frame(self, t_s: float) -> bool:
@@ -268,6 +286,7 @@ class LaserController(ControllerBase):
         """Platform: stop. Gimbal: laser off, then park (held where it is if the laser's off is
         not acknowledged)."""
         if tool == "platform":
+            self._step_cut = self._step_cut or self.phase == "step"
             return self.devices.platform.safe()
         w = self._by_tool[tool]
         if w.phase == "fire":
@@ -346,6 +365,16 @@ class LaserController(ControllerBase):
         if not self._seen_moving:
             self.counts["step_timeouts"] += 1
             self.events.write("step_timeout", t_s=obs.t_s)
+        advance = obs.distance_m - self._d_step_start
+        if (self._seen_moving and not self._step_cut and math.isfinite(advance)
+                and abs(advance - self.step_m) > max(self.odometry_tolerance_m,
+                                                     STEP_SLACK * self.step_m)):  # fmt: skip
+            # The odometry says the platform moved another distance than it was told to: the
+            # weeds' world positions (what a treated weed is recognised by) are that far off.
+            self.counts["step_mismatches"] += 1
+            self.events.write("step_mismatch", t_s=obs.t_s, step_m=self.step_m,
+                              odometry_m=advance)  # fmt: skip
+        self._step_cut = False
         self.phase, self._stop_t_s = "capture", obs.t_s
 
     def _capture(self, obs: Observation) -> None:
@@ -366,12 +395,15 @@ class LaserController(ControllerBase):
         world = machine + np.array([d, 0.0])
         done = self.book.is_treated(world)
         x = machine[:, 0]
+        y = machine[:, 1]
+        across = (y >= self._y_lo) & (y <= self._y_hi)  # inside some gimbal's lateral reach
         behind, ahead = x < self._x_lo, x > self._x_hi
         for k in np.flatnonzero(behind & ~done):
             pos = (float(world[k, 0]), float(world[k, 1]))
-            if self.book.note(self.book.missed, pos):
-                self.events.write("missed", t_s=obs.t_s, world_m=list(pos))
-        self._ahead = int(np.sum(ahead & ~done))
+            which = "missed" if across[k] else "unreachable"
+            if self.book.note(getattr(self.book, which), pos):
+                self.events.write(which, t_s=obs.t_s, world_m=list(pos))
+        self._ahead = int(np.sum(ahead & across & ~done))
         keep = np.flatnonzero(~behind & ~ahead & ~done)
         self._pending = (machine[keep], world[keep])
         self._d_capture = d
@@ -459,6 +491,7 @@ class LaserController(ControllerBase):
             return
         self.counts["moves"] += 1
         self.phase, self._t_step_s, self._seen_moving = "step", obs.t_s, False
+        self._d_step_start, self._step_cut = obs.distance_m, False
 
     def _gimbal_tick(self, w: GimbalWork, t_s: float) -> None:
         _laser_treat.gimbal_tick(self, w, t_s)
