@@ -25,6 +25,7 @@ from wdopt.vision.frame import FrameResult, Plant
 from wdopt.vision.synthetic import GroundPlant
 
 FAULTS = ("missing", "corrupt", "black", "late")
+TRUTH_SHAPE = (48, 64)  # the truth source's image size (the run loop's frame_shape)
 
 
 def tray(*, seed: int, length_m: float = 1.2, weeds: int = 36) -> list[GroundPlant]:
@@ -57,7 +58,7 @@ class TruthSource:
         kind = next((k for k, a, b in self.faults if a <= t_s < b), "")
         if kind == "missing":
             return Frame(None, t_s, self.index, distance_m, fault="missing", name="truth")
-        img = self._rng.integers(40, 200, (48, 64, 3), dtype=np.uint8)
+        img = self._rng.integers(40, 200, (*TRUTH_SHAPE, 3), dtype=np.uint8)
         if kind == "black":
             img = np.zeros_like(img)
         if kind == "corrupt":

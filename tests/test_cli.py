@@ -27,9 +27,8 @@ def test_rig_show_json_is_si_and_nested_like_the_file(capsys):
     assert data["camera"]["tilt_rad"] == pytest.approx(math.radians(20.8))
     assert data["travel"]["speed_m_per_s"] == pytest.approx(1.5 / 3.6)
     assert data["blade"]["spin_rad_per_s"] == pytest.approx(40 * math.pi / 30)
-    assert set(data) == {
-        "rig", "camera", "field", "travel", "control", "blade", "hitch", "runtime", "vision", "claim"
-    }  # fmt: skip
+    assert set(data) == {"rig", "camera", "field", "travel", "control", "blade", "hitch",
+                         "runtime", "vision", "claim"}  # fmt: skip
 
 
 def test_rig_show_table_is_in_engineering_units(capsys):

@@ -29,7 +29,7 @@ def run(capsys, *argv):
     ],
 )
 def test_bad_sources_get_one_line_and_exit_2(capsys, source, words):
-    code, out, err = run(capsys, "run", "--rig", LI, "--source", source, "--duration", "0.1")
+    code, _, err = run(capsys, "run", "--rig", LI, "--source", source, "--duration", "0.1")
     assert code == 2
     assert err.startswith("wdopt: error: --source") and words in err
     assert err.count("\n") == 1 and "Traceback" not in err

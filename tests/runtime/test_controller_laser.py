@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from laser_support import Probe, TruthSource, tray, truth_detect
+from laser_support import TRUTH_SHAPE, Probe, TruthSource, tray, truth_detect
 from laser_support import check_lasing as support_check
 
 from wdopt import rigs
@@ -58,7 +58,7 @@ def run_tray(plants, *, options=None, log_path=None, source=None, vision=False,
     """
     opts = {"step_m": STEP_M, **(options or {})}
     s = open_session(RIG, source=source or TruthSource(), options=opts, log_path=log_path,
-                     timer=timer)  # fmt: skip
+                     timer=timer, frame_shape=None if source else TRUTH_SHAPE)  # fmt: skip
     if not vision:
         s.controller.detect = truth_detect(plants, s.hardware.platform)
     if prepare is not None:

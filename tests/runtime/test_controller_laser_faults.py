@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from laser_support import (
     FAULTS,
+    TRUTH_SHAPE,
     Probe,
     TruthSource,
     check_lasing,
@@ -71,7 +72,9 @@ def first_on(script, i=0):
 def session(tmp_path, *, source=None, clock=None, timer=lambda: 0.0, options=None):
     s = open_session(RIG, source=source or TruthSource(), clock=clock, timer=timer,
                      options={"step_m": STEP_M, "capacity": 8, **(options or {})},
-                     log_path=tmp_path / "run.jsonl")  # fmt: skip
+                     log_path=tmp_path / "run.jsonl",
+                     frame_shape=TRUTH_SHAPE if source is None or isinstance(source, TruthSource)
+                     else None)  # fmt: skip
     s.controller.detect = truth_detect(PLANTS, s.hardware.platform)
     return s
 

@@ -24,7 +24,7 @@ def _drive(kind: str | None, *, moving: bool = True, seconds: float = 3.0, **fai
         odo.fail(kind, from_s=1.0, until_s=1.5, **fail_kw)
     mon = OdometryMonitor(jump_m=0.05, stall_s=0.3, moving=moving)
     out = []
-    for _ in range(int(round(seconds / TICK))):
+    for _ in range(round(seconds / TICK)):
         out.append((clock.now_s(), mon.check(odo.read())))
         clock.advance(TICK)
     return out, mon
@@ -52,7 +52,7 @@ def test_each_odometry_fault_is_seen_in_its_first_tick_and_recovers(kind, words,
     first = next((t, why) for t, why in verdicts if why)
     assert first[0] == pytest.approx(1.0, abs=1e-9)
     assert words in first[1]
-    lo, hi = _fault_span(verdicts)
+    _, hi = _fault_span(verdicts)
     # Trusted again a few readings after the fault ends (a jump's end is a jump back: also seen).
     assert 1.5 <= hi <= 1.5 + (RECOVERY_READINGS + 2) * TICK
     assert verdicts[-1][1] == ""

@@ -4,9 +4,9 @@ Each tick: poll the hardware link (when there is one), read and judge the odomet
 when the controller wants one, judge it and run the vision pipeline on it, deliver the detections
 ``[control] processing_latency`` after the capture (the time the robot's computer needs for them),
 hand the controller one :class:`~wdopt.runtime.observation.Observation`, and measure the tick's
-own work (vision excluded) against the deadline. Everything the controller saw is logged (``obs``
-records) and every call it made to its devices (``call`` records, :mod:`.recording`), so
-:mod:`.replay` can run the same controller again on the same inputs.
+own work (camera and vision excluded) against the deadline. Everything the controller saw is
+logged (``obs`` records) and every call it made to its devices (``call`` records,
+:mod:`.recording`), so :mod:`.replay` can run the same controller again on the same inputs.
 """
 
 from __future__ import annotations
