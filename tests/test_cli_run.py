@@ -62,3 +62,26 @@ def test_replay_of_a_file_that_is_not_a_run_log(capsys, tmp_path):
     assert code == 2 and "x.jsonl: no start record" in err
     code, _, err = run(capsys, "replay", str(tmp_path / "none.jsonl"))
     assert code == 2 and "none.jsonl" in err
+
+
+XIONG = str(RIGS / "xiong2017_laser.toml")
+
+
+def test_a_simulated_run_logs_and_replays_to_the_same_commands(capsys, tmp_path):
+    import json
+
+    log = str(tmp_path / "run.jsonl")
+    for seed in (1, 2):  # two runs appended to one log
+        code, out, _ = run(capsys, "run", "--rig", XIONG, "--source", f"sim:{seed}",
+                           "--duration", "1.5", "--log", log, "--json", "--quiet")  # fmt: skip
+        summary = json.loads(out)
+        assert code in (0, 1) and summary["ticks"] == 150 and summary["commands"] > 0
+        assert summary["devices"] == "simulated" and summary["log"] == log
+    code, out, _ = run(capsys, "replay", log, "--json")
+    rep = json.loads(out)
+    assert code == 0 and rep["same"] and rep["observations"] == 150
+    assert rep["calls_logged"] == rep["calls_replayed"] == summary["commands"]
+    code, out, _ = run(capsys, "replay", log, "--run", "1")
+    assert code == 0 and "same commands" in out
+    code, _, err = run(capsys, "replay", log, "--run", "3")
+    assert code == 2 and "holds 2 run(s), no run 3" in err

@@ -193,5 +193,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("replay", help="run a run log again through the same controller")
     r.add_argument("log", help="run log written by wdopt run --log")
     r.add_argument("--rig", help="rig file (default: the one the log names)")
+    r.add_argument(
+        "--run",
+        type=positive_int,
+        metavar="N",
+        help="the Nth run of a log several runs appended to (default: the last)",
+    )
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=run.replay)

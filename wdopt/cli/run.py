@@ -125,7 +125,7 @@ def replay(args: argparse.Namespace) -> int:
     from wdopt.runtime.replay import replay as replay_log
 
     try:
-        rep = replay_log(args.log, rig_path=args.rig)
+        rep = replay_log(args.log, rig_path=args.rig, run=args.run)
     except (ReplayError, OSError) as exc:
         raise CliError(str(exc)) from None
     out = {

@@ -6,6 +6,11 @@ controller (issue 10). Lines are written whole and flushed one by one, so a run 
 leaves at most its last line cut short; :func:`read_log` reports such a line as a value instead of
 failing. Files rotate by size (``run.jsonl`` -> ``run.jsonl.1`` -> ...), keeping ``backups`` old
 files, so a long run's log never grows without bound.
+
+A control tick only encodes its records and hands them to a writer thread, which writes and
+flushes them in order: a file write that stalls (a busy disk, a rotation) then delays the log, not
+the blades. The price: a run killed outright loses the lines still queued (those of the last few
+milliseconds); :meth:`RunLog.close` (and leaving the ``with`` block) writes them all.
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import queue
+import threading
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,16 +58,34 @@ class RunLog:
         self.records = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: TextIO = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (closed by close)
+        self._lines: queue.SimpleQueue[str | None] = queue.SimpleQueue()
+        self._error: OSError | None = None
+        self._writer = threading.Thread(target=self._write_lines, name="run-log", daemon=True)
+        self._writer.start()
 
     def write(self, kind: str, *, t_s: float, distance_m: float, **fields: Any) -> None:
-        """Write one record; non-finite numbers are written as null."""
+        """Queue one record for the writer thread; non-finite numbers are written as null.
+
+        Raises:
+            OSError: the writer thread could not write an earlier record (disk full, ...).
+        """
+        if self._error is not None:
+            raise OSError(f"run log {self.path}: {self._error}") from self._error
         record = {"t_s": t_s, "distance_m": distance_m, "kind": kind, **fields}
         line = json.dumps(_jsonable(record), allow_nan=False, separators=(",", ":")) + "\n"
-        if self._fh.tell() > 0 and self._fh.tell() + len(line) > self.max_bytes:
-            self._rotate()
-        self._fh.write(line)
-        self._fh.flush()
+        self._lines.put(line)
         self.records += 1
+
+    def _write_lines(self) -> None:
+        while (line := self._lines.get()) is not None:
+            try:
+                if self._fh.tell() > 0 and self._fh.tell() + len(line) > self.max_bytes:
+                    self._rotate()
+                self._fh.write(line)
+                if self._lines.empty():
+                    self._fh.flush()
+            except OSError as exc:
+                self._error = exc
 
     def _rotate(self) -> None:
         self._fh.close()
@@ -76,8 +101,23 @@ class RunLog:
             os.replace(self.path, self.path.with_name(f"{self.path.name}.1"))
         self._fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
 
+    def flush(self) -> None:
+        """Wait until every queued record is on disk."""
+        if self._fh.closed:
+            return
+        self._lines.put(None)
+        self._writer.join()
+        if not self._fh.closed:
+            self._fh.flush()
+        self._writer = threading.Thread(target=self._write_lines, name="run-log", daemon=True)
+        self._writer.start()
+
     def close(self) -> None:
-        """Close the file (records already written stay on disk)."""
+        """Write the queued records and close the file."""
+        if self._fh.closed:
+            return
+        self._lines.put(None)
+        self._writer.join()
         self._fh.close()
 
     def __enter__(self) -> RunLog:

@@ -47,12 +47,20 @@ class ReplayError(ValueError):
     """A log that cannot be replayed (no start record, unknown rig)."""
 
 
-def replay(path: str | Path, *, rig_path: str | Path | None = None, keep: int = 20) -> ReplayReport:
+def replay(
+    path: str | Path,
+    *,
+    rig_path: str | Path | None = None,
+    run: int | None = None,
+    keep: int = 20,
+) -> ReplayReport:
     """Replay the run logged at ``path`` (module docstring).
 
     Args:
         path: the run log (JSON lines).
         rig_path: the rig file (default: the one the start record names).
+        run: which run of a log that several runs appended to (1 = the first; default: the
+            last).
         keep: mismatches kept in the report.
 
     Raises:
@@ -68,9 +76,16 @@ def replay(path: str | Path, *, rig_path: str | Path | None = None, keep: int = 
             bad += 1
         else:
             records.append(rec)
-    start = next((r for r in records if r.get("kind") == "start"), None)
-    if start is None:
+    starts = [i for i, r in enumerate(records) if r.get("kind") == "start"]
+    if not starts:
         raise ReplayError(f"{path}: no start record: not a wdopt run log")
+    if run is None:
+        run = len(starts)
+    if not 1 <= run <= len(starts):
+        raise ReplayError(f"{path}: holds {len(starts)} run(s), no run {run}")
+    end = starts[run] if run < len(starts) else len(records)
+    records = records[starts[run - 1] : end]  # a log appended to by several runs: one of them
+    start = records[0]
     try:
         rig = load(rig_path or start["rig"])
     except RigError as exc:
@@ -80,16 +95,23 @@ def replay(path: str | Path, *, rig_path: str | Path | None = None, keep: int = 
     clock = VirtualClock(float(start["t_s"]))
     events = Events()
     controller = controller_for(rig, devices, events, **start.get("options", {}))
-    controller.start()
     n = 0
-    for r in records:
-        if r.get("kind") != "obs":
-            continue
-        clock.run_until(max(float(r["t_s"]), clock.now_s()))
-        controller.step(Observation.from_json(float(r["t_s"]), r["distance_m"], r))
-        n += 1
-    if any(r.get("kind") == "stop" for r in records):
-        controller.stop("replay")
+    try:
+        controller.start()
+        for r in records:
+            if r.get("kind") != "obs":
+                continue
+            clock.run_until(max(float(r["t_s"]), clock.now_s()))
+            controller.step(Observation.from_json(float(r["t_s"]), r["distance_m"], r))
+            n += 1
+        if any(r.get("kind") == "stop" for r in records):
+            controller.stop("replay")
+    except Exception as exc:  # a diverged replay can hand the controller answers of other calls
+        if not answers.mismatches:
+            raise
+        answers.mismatches.append(
+            Mismatch(answers.i, ("", "", None), ("", f"controller raised {exc!r}", None))
+        )
     return ReplayReport(
         n, len(calls), answers.i + answers.extra, tuple(answers.mismatches[:keep]), bad
     )
