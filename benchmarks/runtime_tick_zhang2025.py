@@ -115,7 +115,8 @@ def ticks(plants: int, scale: float) -> None:
     duration = (max(p.x_m for p in layout.crops) + 0.4) / float(rig.travel.speed_m_per_s)
     opts = {"frame_scale": scale}
     cam = SimCamera(rig.camera, layout, period_s=float(rig.runtime.tick_s), scale=scale, seed=1)
-    s = open_session(rig, source=cam, options=opts, timer=lambda: 0.0)
+    shape = (round(rig.camera.image_height_px * scale), round(rig.camera.image_width_px * scale))
+    s = open_session(rig, source=cam, options=opts, timer=lambda: 0.0, frame_shape=shape)
     frames: dict[float, Any] = {}
     src = s.runner.source
     read = src.read
@@ -142,7 +143,8 @@ def ticks(plants: int, scale: float) -> None:
             ("CPU,  no log ", time.process_time, None),
             ("wall, run log", time.perf_counter, Path(tmp) / "run.jsonl"),
         ):
-            s = open_session(rig, source=Recorded(frames), options=opts, timer=timer, log_path=log)
+            s = open_session(rig, source=Recorded(frames), options=opts, timer=timer,
+                             log_path=log, frame_shape=shape)  # fmt: skip
             c = s.controller
             marks: dict[int, set[str]] = {}
             for name, tag in (("_dispatch", "plan"), ("_install", "plan"), ("_retire", "pass")):
@@ -190,7 +192,9 @@ def realtime(seconds: float, scale: float) -> None:
     # Start a controller once so that this run's start-up is short: the simulated machine drives
     # from the session's creation on, and the first plants should not pass during it.
     open_session(rig, source=None, options={"frame_scale": scale}).controller.start()
-    s = open_session(rig, source=cam, clock=MonotonicClock(), options={"frame_scale": scale})
+    shape = (round(rig.camera.image_height_px * scale), round(rig.camera.image_width_px * scale))
+    s = open_session(rig, source=cam, clock=MonotonicClock(), options={"frame_scale": scale},
+                     frame_shape=shape)  # fmt: skip
     st = s.runner.run(duration_s=seconds)
     s.close()
     summ = s.controller.summary()

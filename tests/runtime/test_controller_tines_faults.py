@@ -52,7 +52,8 @@ def run(*, layout_seed: int = 7, actions=(), devices=None, clock=None, timer=ts.
 
         cam = SimCamera(ts.RIG.camera, layout, period_s=ts.TICK_S, scale=ts.SCALE, seed=1)
         s = open_session(ts.RIG, source=cam, devices=devices, clock=clock, timer=timer,
-                         options={"frame_scale": ts.SCALE})  # fmt: skip
+                         options={"frame_scale": ts.SCALE},
+                         frame_shape=ts.frame_shape(ts.SCALE))  # fmt: skip
     else:
         s, cam = ts.session(layout, timer=timer)
     for kind, a, b in camera_faults:

@@ -28,6 +28,12 @@ STEM_CLEAR_M = float(RIG.field.stem_radius_m) + 0.5 * float(RIG.blade.tine_width
 SCALE = 0.5
 
 
+def frame_shape(scale: float) -> tuple[int, int]:
+    """(height, width) of the rig camera's frames at ``scale`` (what the run loop checks)."""
+    cam = RIG.camera
+    return (round(cam.image_height_px * scale), round(cam.image_width_px * scale))
+
+
 def never_late() -> float:
     """A tick timer that reads 0: the closed-loop tests check control, not this VM's speed."""
     return 0.0
@@ -64,8 +70,9 @@ def session(layout: FieldLayout | None, *, rig: Any = RIG, seed: int = 1, log: P
     cam = None
     if source is None and layout is not None:
         cam = source = SimCamera(rig.camera, layout, period_s=TICK_S, scale=SCALE, seed=seed)
-    s = open_session(rig, source=source, log_path=log, seed=seed, timer=timer,
-                     options={"frame_scale": SCALE, **(options or {})})  # fmt: skip
+    opts = {"frame_scale": SCALE, **(options or {})}
+    s = open_session(rig, source=source, log_path=log, seed=seed, timer=timer, options=opts,
+                     frame_shape=frame_shape(opts["frame_scale"]))  # fmt: skip
     return s, cam
 
 

@@ -4,11 +4,9 @@ Each tick: poll the hardware link (when there is one), read and judge the odomet
 when the controller wants one, judge it and run the vision pipeline on it, deliver the detections
 ``[control] processing_latency`` after the capture (the time the robot's computer needs for them),
 hand the controller one :class:`~wdopt.runtime.observation.Observation`, and measure the tick's
-own work against the deadline: vision excluded, and the frame's acquisition too (a camera driver
-hands over a buffer; a simulated camera renders the view, which is the simulation's cost).
-Everything the controller saw is logged (``obs`` records) and every call it made to its devices
-(``call`` records, :mod:`.recording`), so :mod:`.replay` can run the same controller again on
-the same inputs.
+own work (camera and vision excluded) against the deadline. Everything the controller saw is
+logged (``obs`` records) and every call it made to its devices (``call`` records,
+:mod:`.recording`), so :mod:`.replay` can run the same controller again on the same inputs.
 """
 
 from __future__ import annotations
@@ -42,7 +40,6 @@ class RunStats:
     overruns: int = 0
     tick_work_s: list[float] = field(default_factory=list)
     vision_s: list[float] = field(default_factory=list)
-    read_s: list[float] = field(default_factory=list)
 
 
 class Runner:
@@ -60,6 +57,9 @@ class Runner:
             the rig's [control] processing_latency, else 0).
         moving: whether the machine should move all the time (odometry stall check); default: it
             has no stop-and-go platform.
+        frame_shape: (height, width) a frame must have (default: the rig camera's image size); a
+            frame of another size is corrupt (a torn frame would otherwise misplace every plant).
+        keep_timings: keep each tick's work time in ``stats`` (the benchmarks read them).
     """
 
     def __init__(
@@ -74,6 +74,7 @@ class Runner:
         timer: Callable[[], float] = time.perf_counter,
         processing_latency_s: float | None = None,
         moving: bool | None = None,
+        frame_shape: tuple[int, int] | None = None,
         keep_timings: bool = True,
     ) -> None:
         rt = rig.runtime
@@ -91,7 +92,10 @@ class Runner:
         self.odometry = OdometryMonitor(
             jump_m=float(rt.odometry_jump_m), stall_s=float(rt.odometry_stall_s), moving=moving
         )
-        self.frames = FrameMonitor(max_age_s=float(rt.frame_max_age_s))
+        if frame_shape is None and rig.camera is not None:
+            cam = rig.camera
+            frame_shape = (int(cam.image_height_px), int(cam.image_width_px))
+        self.frames = FrameMonitor(max_age_s=float(rt.frame_max_age_s), shape=frame_shape)
         self.stats = RunStats()
         self.keep_timings = keep_timings
         self._overrun_s = 0.0
@@ -128,11 +132,11 @@ class Runner:
             self._history.append((t, self.distance_m))
         self.events.distance_m = self.distance_m
         frame_fault = ""
-        vision_s = read_s = 0.0
+        vision_s = 0.0
         if self.source is not None and self.controller.wants_frame(t):
-            r0 = self.timer()
+            v0 = self.timer()
             frame = self.source.read(t, reading.distance_m)
-            read_s = self.timer() - r0
+            vision_s += self.timer() - v0  # the camera's time (a simulated one renders), not ours
             if frame is not None:
                 self.stats.frames += 1
                 frame_fault = self.frames.check(frame, t)
@@ -140,7 +144,7 @@ class Runner:
                     d_capture = self._distance_at(frame.t_s)
                     v0 = self.timer()
                     result = self.controller.detect(frame.image, distance_m=d_capture)  # type: ignore[arg-type]
-                    vision_s = self.timer() - v0
+                    vision_s += self.timer() - v0
                     self._due.append(
                         (frame.t_s + self.processing_latency_s, frame.t_s, d_capture, result)
                     )
@@ -161,7 +165,7 @@ class Runner:
         )
         self.events.write("obs", t_s=t, **obs.to_json())
         self.controller.step(obs)
-        work = self.timer() - start - vision_s - read_s
+        work = self.timer() - start - vision_s
         self._overrun_s = max(work - self.deadline_s, 0.0)
         if self._overrun_s > 0.0:
             self.stats.overruns += 1
@@ -170,8 +174,6 @@ class Runner:
             self.stats.tick_work_s.append(work)
             if vision_s:
                 self.stats.vision_s.append(vision_s)
-            if read_s:
-                self.stats.read_s.append(read_s)
         return obs
 
     def run(

@@ -96,7 +96,8 @@ class TineController(ControllerBase):
         events: the run's event sink.
         stems, phase_bins, spin_levels: sizes of the law (:class:`LawSettings`).
         damage_scale_mm: the law's damage scale (sigma of exp(-clearance / sigma)), mm.
-        frame_scale: frames are this fraction of the rig camera's size (a scaled camera model).
+        frame_scale: frames are this fraction of the rig camera's size (a scaled camera model;
+            give the run loop the same ``frame_shape``).
         track_tolerance_rad: a measured phase this far from the planned one is a tracking error.
         check_every_ticks: how often the motor's phase is read back.
     """
@@ -148,7 +149,6 @@ class TineController(ControllerBase):
         self.speed_range = ((1 - SPEED_RANGE_MARGIN) * lo, (1 + SPEED_RANGE_MARGIN) * hi)
         self.freeze_m = self.law.window_m + 0.02
         self.pipeline: Any = None
-        self._frame_hw: tuple[int, int] = (0, 0)
         self.trigger: Any = None
         self.passes: list[dict[str, Any]] = []
         self.counts = {k: 0 for k in ("plans", "commands", "late", "least_damage",
@@ -187,8 +187,6 @@ class TineController(ControllerBase):
                 warnings.simplefilter("ignore")
                 rig = eqx.tree_at(lambda r: r.camera, rig, scaled_camera(cam, w, h))
         self.pipeline = build_pipeline(rig)
-        cam = self.pipeline.rig_camera
-        self._frame_hw = (cam.image_height_px, cam.image_width_px)
         self.trigger = self.pipeline.trigger()
         self.make_safe(TOOL)
 
@@ -199,14 +197,7 @@ class TineController(ControllerBase):
         return want
 
     def detect(self, image: np.ndarray, *, distance_m: float) -> FrameResult:
-        """Stitch and find the stems; a frame of another size than the camera's is corrupt."""
-        from wdopt.vision.frame import FrameResult
-
-        shape = getattr(image, "shape", ())
-        if tuple(shape[:2]) != self._frame_hw:
-            h, w = self._frame_hw
-            return FrameResult("bad_frame", message=f"corrupt frame: shape {shape}, the camera "
-                               f"gives {w}x{h} px", outputs={"plant_spacing_m": []})  # fmt: skip
+        """Stitch the frame into the strip and find the stems (the run loop has checked it)."""
         d = float(distance_m)
         return self.pipeline.process(image, odometry_m=d if math.isfinite(d) else None)
 
