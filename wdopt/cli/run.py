@@ -112,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(_status(session.runner))
         for key in ("faults", "controller"):
-            print(f"{key}: " + ", ".join(f"{k} {v}" for k, v in summary[key].items()) or "none")
+            items = ", ".join(f"{k} {v}" for k, v in summary[key].items())
+            print(f"{key}: {items or 'none'}")
         if args.log:
             print(f"log: {args.log}")
     return 1 if ev.faults else 0
