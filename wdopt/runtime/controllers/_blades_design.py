@@ -17,7 +17,7 @@ nominal axis offset +- the position margin) among those whose needed spacing at 
 speed is at most the smallest plant spacing minus the margin. Candidates are scored at the
 symmetric phase (pi with the axis left of the row, 0 right of it: the pass is symmetric under
 time reversal and the reflection x -> -x, which maps phase phi to -phi); the chosen ``k``'s phase
-is then the model's :func:`~wdopt.models.blade.disc_best_phase_rad`, and the clearance table over
+is then the model's best (:meth:`DesignFunctions.best_phase`), and the clearance table over
 the axis offset (for each planned crop's predicted clearance) is computed at it.
 
 Numbers for rigs/li2015_intrarow.toml (spin_max 3 x 40 rpm = 12.6 rad/s, the simulator's default;
@@ -39,17 +39,18 @@ import numpy as np
 
 from wdopt._numeric import scalar
 from wdopt.models import CutoutDisc
-from wdopt.models.blade import disc_best_phase_rad, disc_stem_clearance_m
+from wdopt.models.blade import disc_stem_clearance_m
 
 TWO_PI = 2.0 * math.pi
 # Spin ratios (k over the rig's nominal omega / v) the design considers.
 RATIOS = tuple(round(0.2 + 0.05 * i, 2) for i in range(27))  # 0.2 ... 1.5
 # Points of the clearance table over the axis offset from the stem.
 TABLE_POINTS = 64
-# Static batch of one compiled clearance call (candidates x 3 offsets, or the table).
-_BATCH = 96
-# Time samples per clearance (the golden-section refinement makes the value exact to ~1e-9 m).
+# Static batch of one compiled clearance call.
+_BATCH = 128
+# Time samples per clearance and phases of the best-phase grid: disc_best_phase_rad's defaults.
 _SAMPLES = 1024
+PHASES = 360
 
 
 def wrap_pi(a: float) -> float:
@@ -132,7 +133,13 @@ class PassDesign:
 
 
 class DesignFunctions:
-    """The compiled model calls of the design (built once; reused on restart)."""
+    """The compiled model call of the design: clearances of a batch of passes.
+
+    The best phase is :func:`~wdopt.models.blade.disc_best_phase_rad`'s own method (the argmax of
+    :func:`~wdopt.models.blade.disc_stem_clearance_m` over ``PHASES`` equally spaced phases, with
+    its default samples) evaluated through this one program: tracing the model's clearance takes
+    about 1.5 s per program on the robot's CPU, so a second program would double the start-up.
+    """
 
     def __init__(self, disc: CutoutDisc, stem_radius_m: float) -> None:
         v_ref = disc.forward_speed_m_per_s
@@ -147,13 +154,8 @@ class DesignFunctions:
             one = lambda a, b, c: disc_stem_clearance_m(posed(a, b, c), r, samples=_SAMPLES)  # noqa: E731
             return jax.vmap(one)(k, d, phase)
 
-        def best_phase(k: jax.Array, d: jax.Array) -> jax.Array:
-            return disc_best_phase_rad(posed(k, d, jnp.zeros_like(k)), r)
-
-        f = jnp.zeros((), dtype=jnp.result_type(float))
-        batch = jnp.zeros(_BATCH, dtype=f.dtype)
+        batch = jnp.zeros(_BATCH, dtype=jnp.result_type(float))
         self._clearances = jax.jit(clearances).lower(batch, batch, batch).compile()
-        self._best_phase = jax.jit(best_phase).lower(f, f).compile()
 
     def clearances(self, k: np.ndarray, d: np.ndarray, phase: np.ndarray) -> np.ndarray:
         """Predicted clearances (n,) of passes with gearing k, axis offset d, phase, metres."""
@@ -162,16 +164,17 @@ class DesignFunctions:
         for i in range(0, n, _BATCH):
             sl = slice(i, min(i + _BATCH, n))
             m = sl.stop - sl.start
-            pad = [
-                np.pad(np.asarray(a[sl], float), (0, _BATCH - m), mode="edge")
-                for a in (k, d, phase)
-            ]
+            pad = [np.pad(np.asarray(a[sl], float), (0, _BATCH - m), mode="edge")
+                   for a in (k, d, phase)]  # fmt: skip
             out[sl] = np.asarray(self._clearances(*pad))[:m]
         return out
 
     def best_phase(self, k: float, d: float) -> float:
-        """The model's best phase of a pass with gearing k (0: held still) and axis offset d."""
-        return float(self._best_phase(k, d))
+        """The best phase of a pass with gearing k (0: held still) and axis offset d, on
+        :func:`~wdopt.models.blade.disc_best_phase_rad`'s grid."""
+        grid = TWO_PI * np.arange(PHASES) / PHASES
+        c = self.clearances(np.full(PHASES, k), np.full(PHASES, d), grid)
+        return float(grid[int(np.argmax(c))])
 
 
 def design_pass(
@@ -237,3 +240,27 @@ def design_pass(
         candidates=tuple((float(r), float(c_), float(s)) for r, c_, s in zip(ratios, worst, need,
                                                                               strict=True)),
     )  # fmt: skip
+
+
+# Designs and compiled programs of this process, by their inputs: a second controller for the same
+# rig (a restarted run, a replay, the tests' many runs) reuses them instead of tracing the model
+# again. Both are pure functions of the key.
+_FUNCTIONS: dict[tuple[object, ...], DesignFunctions] = {}
+_DESIGNS: dict[tuple[object, ...], PassDesign] = {}
+
+
+def _disc_key(disc: CutoutDisc, stem_radius_m: float) -> tuple[object, ...]:
+    fields = (disc.radius_m, disc.cutout_rad, disc.spin_rad_per_s, disc.forward_speed_m_per_s,
+              disc.axis_lateral_m)  # fmt: skip
+    return (*(scalar(f) for f in fields), float(stem_radius_m), str(jnp.result_type(float)))
+
+
+def cached_design(disc: CutoutDisc, *, stem_radius_m: float, **kwargs: float | None) -> PassDesign:
+    """:func:`design_pass` with this process's compiled clearance program, memoised."""
+    base = _disc_key(disc, stem_radius_m)
+    key = (*base, *sorted(kwargs.items()))
+    if key not in _DESIGNS:
+        if base not in _FUNCTIONS:
+            _FUNCTIONS[base] = DesignFunctions(disc, stem_radius_m)
+        _DESIGNS[key] = design_pass(_FUNCTIONS[base], disc, stem_radius_m=stem_radius_m, **kwargs)  # type: ignore[arg-type]
+    return _DESIGNS[key]

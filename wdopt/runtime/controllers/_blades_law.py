@@ -4,33 +4,38 @@ it must be lifted, and the hitch's target.
 Everything the law needs is in one flat array (:class:`Layout`); positions are world x (float32
 still resolves 1 mm at 16 km, float64 anything):
 
-- head: distance travelled D (m), speed v (m/s), hitch hold flag, hitch hold position (m);
+- head: distance travelled D (m), speed v (m/s), hitch hold flag, hitch hold position (m), the
+  machine's lateral position in the world frame (m, :mod:`._blades_tracks`), the hitch's
+  predicted position when this tick's command takes effect (m);
 - tracks (capacity x 4): stem x, stem y (m), row, mode (0 empty, 1 active, 2 late: its disc is
   lifted while it passes);
-- offset samples (capacity x 3): ground x of a frame's crops, the frame's lateral offset (m),
-  valid;
+- offset samples (capacity x 3): ground x of a frame's crops, the frame's lateral offset plus the
+  machine's lateral position then (the rows' offset in the world frame, m), valid;
 - discs (units x 3): predicted phase when this tick's command takes effect, last phase target
   sent, extra phase uncertainty after a resynchronisation (rad);
 - uncovered ground (capacity x 3): from, to (m), valid: ground the camera did not cover.
 
 Per disc j the law takes the *current* crop: the active track of row j nearest the axis whose
-window it has not left when this tick's commands take effect (D + v x actuation latency; of the
-two nearest tracks, so the kernel below runs on few points). Its pass (:mod:`._blades_design`): the
-cut-out bisector at ``phase - k x_stem`` with the stem's machine x clipped to the half window
-``w`` (before the window the disc waits at the entry phase, after it the next crop takes over), for
-the middle of the tick. The window and the predicted clearance (the design's table of the blade
-model) use the axis's offset from that stem, ``d = hitch(x) + row line + axis lateral - stem y``,
-with the hitch where the law will have put it when the stem passes. The command is *reachable*
-when the disc, moving at most ``spin_max`` from its predicted phase, gets there one tick before
-the window opens (inside the window: within one tick); a crop whose axis offset falls on the wrong
-side of the stem (within the margin of it or beyond) is not reachable either. Lift when the current
-crop is not reachable, a late crop lies within the longest possible window (``R + r + margin``,
-plus two ticks of lead) of the axis, or uncovered ground does. The disc's predicted phase then
-moves toward the command by at most ``spin_max x tick``.
+window it has not left when this tick's commands take effect (D + v x actuation latency; of the two
+nearest tracks, so the kernel below runs on few points). Its pass (:mod:`._blades_design`): the
+cut-out bisector at ``phase - k x_stem`` with the stem's machine x clipped to the half window ``w``
+(before the window the disc waits at the entry phase, after it the next crop takes over), for the
+middle of the tick. The window and the predicted clearance (the design's table of the blade model)
+use the axis's offset from that stem, ``d = hitch(x) + row line + axis lateral - stem y`` (stem y
+relative to the machine: world y minus the machine's lateral position, taken to hold until the stem
+passes), with the hitch where it will be when the stem passes: moving from its predicted position
+toward the target there at no more than its speed. The command is
+*reachable* when the disc, moving at most ``spin_max`` from its predicted phase, gets there one
+tick before the window opens (inside the window: within one tick); a crop whose axis offset falls
+on the wrong side of the stem (within the margin of it or beyond) is not reachable either. Lift
+when the current crop is not reachable, a late crop lies within the longest possible window (``R +
+r + margin``, plus two ticks of lead) of the axis, or uncovered ground does. The disc's predicted
+phase then moves toward the command by at most ``spin_max x tick``.
 
-Hitch: the lateral offset at the axis's ground position, a kernel average of the offset samples
-(``bandwidth_m``; the nearest samples decide far from all of them), clipped to the hitch's travel;
-the hold position when there are no samples or the hitch is held.
+Hitch: the rows' world offset at the axis's ground position (a kernel average of the offset
+samples, ``bandwidth_m``; the nearest samples decide far from all of them) minus the machine's
+lateral position, clipped to the hitch's travel; the hold position when there are no samples or
+the hitch is held.
 """
 
 from __future__ import annotations
@@ -63,7 +68,7 @@ class LawConstants:
         k_rad_per_m, phase_rad: the pass gearing and phase (:class:`._blades_design.PassDesign`).
         spin_max_rad_per_s, latency_s, tick_s: disc spin limit, actuation latency, control tick.
         row_y_m: each disc's row line at zero lateral offset, machine y.
-        hitch_min_m, hitch_max_m: the hitch's travel.
+        hitch_min_m, hitch_max_m, hitch_speed_m_per_s: the hitch's travel and top speed.
         bandwidth_m: kernel width of the offset estimate along the ground.
         table_lateral_m, table_clearance_m: predicted clearance over |axis offset|.
     """
@@ -84,6 +89,7 @@ class LawConstants:
     row_y_m: tuple[float, ...]
     hitch_min_m: float
     hitch_max_m: float
+    hitch_speed_m_per_s: float
     bandwidth_m: float
     table_lateral_m: tuple[float, ...]
     table_clearance_m: tuple[float, ...]
@@ -92,7 +98,7 @@ class LawConstants:
 class Layout:
     """Where each table sits in the law's flat input and output arrays."""
 
-    HEAD = 4
+    HEAD = 6
 
     def __init__(self, c: LawConstants) -> None:
         self.trk = slice(self.HEAD, self.HEAD + 4 * c.tracks)
@@ -123,7 +129,14 @@ def tick_law(c: LawConstants, flat: jax.Array) -> jax.Array:
     """The law (module docstring): flat input (:class:`Layout`) -> flat output."""
     lay = Layout(c)
     f = flat.dtype
-    dist, v, hold, h_hold = flat[0], flat[1], flat[2] > 0.5, flat[3]
+    dist, v, hold, h_hold, machine_y, h_pred = (
+        flat[0],
+        flat[1],
+        flat[2] > 0.5,
+        flat[3],
+        flat[4],
+        flat[5],
+    )
     x_w, y, row, mode = flat[lay.trk].reshape(c.tracks, 4).T
     sx_w, so, sv = flat[lay.smp].reshape(c.samples, 3).T
     p, target, slack = flat[lay.disc].reshape(c.units, 3).T
@@ -150,12 +163,15 @@ def tick_law(c: LawConstants, flat: jax.Array) -> jax.Array:
     sx = sx_w - dist
     q = jnp.concatenate([lead[None], xe[cand].reshape(-1) + lead])
     follow = jnp.any(sample_ok) & ~hold
-    hitch = jnp.where(follow, jnp.clip(_offset_at(c, sx, so, sample_ok, q), c.hitch_min_m,
-                                       c.hitch_max_m), h_hold)  # fmt: skip
+    rows_offset = _offset_at(c, sx, so, sample_ok, q) - machine_y
+    hitch = jnp.where(follow, jnp.clip(rows_offset, c.hitch_min_m, c.hitch_max_m), h_hold)
 
     # The candidates' axis offsets and windows; the current crop.
     rows_y = jnp.asarray(c.row_y_m, f)[:, None]
-    lateral = hitch[1:].reshape(c.units, 2) + rows_y + c.lateral_m - y[cand]
+    x_ahead = jnp.maximum(xe[cand] + lead, 0.0)  # how far each candidate's stem is from the axis
+    h_reach = c.hitch_speed_m_per_s * x_ahead / jnp.maximum(v, 1e-3)
+    h_pass = h_pred + jnp.clip(hitch[1:].reshape(c.units, 2) - h_pred, -h_reach, h_reach)
+    lateral = h_pass + rows_y + c.lateral_m - (y[cand] - machine_y)
     near = jnp.maximum(jnp.abs(lateral) - c.margin_m, 0.0)
     window = jnp.sqrt(jnp.maximum(reach * reach - near * near, 0.0))
     xe_cand = xe[cand]
@@ -195,7 +211,15 @@ def tick_law(c: LawConstants, flat: jax.Array) -> jax.Array:
     return jnp.concatenate([per_disc.reshape(-1), jnp.stack([hitch[0], follow.astype(f)])])
 
 
+_COMPILED: dict[tuple[LawConstants, str], Callable[[np.ndarray], jax.Array]] = {}
+
+
 def compile_law(c: LawConstants) -> Callable[[np.ndarray], jax.Array]:
-    """Compile :func:`tick_law` for ``c`` ahead of time (float64 under x64, else float32)."""
-    example = jnp.zeros(Layout(c).size, dtype=jnp.result_type(float))
-    return jax.jit(partial(tick_law, c)).lower(example).compile()
+    """Compile :func:`tick_law` for ``c`` ahead of time (float64 under x64, else float32); the
+    program is kept for the process (a pure function of ``c``)."""
+    dtype = jnp.result_type(float)
+    key = (c, str(dtype))
+    if key not in _COMPILED:
+        example = jnp.zeros(Layout(c).size, dtype=dtype)
+        _COMPILED[key] = jax.jit(partial(tick_law, c)).lower(example).compile()
+    return _COMPILED[key]

@@ -1,15 +1,20 @@
 """What the blade controller keeps about the ground: crop tracks, offset samples, uncovered ground.
 
 All in world coordinates: x = the odometry distance at capture plus the machine x the vision gave
-(the blade axis is the machine frame's x origin), y = the machine y (the tractor is taken to drive
-straight along the rows' mean direction, so the world and machine y agree). Fixed capacities, so
-the per-tick law sees fixed shapes; ids are counters, so a run is the same on replay.
+(the blade axis is the machine frame's x origin); y = the machine y plus the machine's lateral
+position, which the crops themselves measure: a crop seen in two frames stands still in the world,
+so the change of its machine y is the tractor's sideways motion (steering), the mean over the
+frame's crops that join a track (:meth:`Ground.take`). The stems' positions relative to the
+blades when they pass are then world y minus the lateral position then; the rows' curvature is in
+the world positions, the tractor's weaving in the lateral position.
 
 Association: a detection joins the track of its row whose fused x is nearest, if within the gate
-(default a quarter of the smallest plant spacing: 0.1 m for Li's 0.4 m, seven times the paper's
-+-15 mm location error, and far below the 0.4 m jump to the next crop when the nearest one leaves
-the view); otherwise it starts a track. Fusion: the running mean of the track's detections (the
-paper's error is mostly a bias common to all, so weighting the nearer views buys little).
+along and across the row (default a quarter of the smallest plant spacing: 0.1 m for Li's 0.4 m,
+seven times the paper's +-15 mm location error, and far below the 0.4 m jump to the next crop when
+the nearest one leaves the view); otherwise it starts a track. Fusion: the running mean of the
+track's detections (the paper's error is mostly a bias common to all, so weighting the nearer views
+buys little). Fixed capacities, so the per-tick law sees fixed shapes; ids are counters, so a run
+is the same on replay.
 """
 
 from __future__ import annotations
@@ -54,18 +59,26 @@ class CropTracks:
         self.mode[:] = EMPTY
         self.ident[:] = -1
 
-    def observe(self, row: int, x_m: float, y_m: float) -> int:
-        """Fuse one detection of ``row`` at world (x, y); return its track's slot (-1: dropped)."""
+    def match(self, row: int, x_m: float, y_m: float) -> int:
+        """The slot of ``row``'s track nearest world x ``x_m`` within the gate (along the row and
+        across it), or -1."""
         live = (self.mode != EMPTY) & (self.row == row)
-        if live.any():
-            gap = np.where(live, np.abs(self.x_m - x_m), np.inf)
-            i = int(np.argmin(gap))
-            if gap[i] <= self.gate_m:
-                n = self.count[i]
-                self.x_m[i] += (x_m - self.x_m[i]) / (n + 1)
-                self.y_m[i] += (y_m - self.y_m[i]) / (n + 1)
-                self.count[i] = n + 1
-                return i
+        if not live.any():
+            return -1
+        gap = np.where(live & (np.abs(self.y_m - y_m) <= self.gate_m), np.abs(self.x_m - x_m),
+                       np.inf)  # fmt: skip
+        i = int(np.argmin(gap))
+        return i if gap[i] <= self.gate_m else -1
+
+    def fuse(self, i: int, x_m: float, y_m: float) -> None:
+        """Add a detection at world (x, y) to track ``i`` (running mean)."""
+        n = self.count[i]
+        self.x_m[i] += (x_m - self.x_m[i]) / (n + 1)
+        self.y_m[i] += (y_m - self.y_m[i]) / (n + 1)
+        self.count[i] = n + 1
+
+    def start(self, row: int, x_m: float, y_m: float) -> int:
+        """Start a track of ``row`` at world (x, y); return its slot (-1: every slot taken)."""
         free = np.flatnonzero(self.mode == EMPTY)
         if not len(free):
             self.overflow += 1
@@ -170,6 +183,7 @@ class Ground:
         self._gap = buf[gap].reshape(coverage.capacity, 3)
         self._gaps_key: tuple[tuple[float, float], ...] = ()
         self.next_pass_m = math.inf  # the nearest stem not yet passed, world x
+        self.lateral_m = 0.0  # the machine's lateral position in the world frame (from the crops)
         self.changed()
 
     def changed(self) -> None:
@@ -183,6 +197,7 @@ class Ground:
 
     def restart(self) -> None:
         """Forget everything (the odometry's origin may have moved)."""
+        self.lateral_m = 0.0
         self.tracks.clear()
         self.samples.clear()
         self.coverage.reset()
@@ -191,10 +206,14 @@ class Ground:
     def take(self, rows: list[dict], offset_m: object, matched: bool, distance_m: float) -> int:
         """Fuse one frame's nearest crops (the pipeline's ``rows``) captured at ``distance_m``.
 
+        The machine's lateral position first: the mean of (world y - machine y) over the crops
+        that join a track (the last one when none does); then each crop at world y = its machine
+        y + that position.
+
         Returns:
             The number of rows whose crop was unusable (a row out of range, a non-finite position).
         """
-        xs, bad = [], 0
+        seen, bad = [], 0
         for r in rows:
             if not r.get("found"):
                 continue
@@ -202,10 +221,19 @@ class Ground:
             if not (isinstance(j, int) and 0 <= j < self.tracks.rows and _finite(x) and _finite(y)):
                 bad += 1
                 continue
-            self.tracks.observe(j, distance_m + x, y)  # type: ignore[operator]
-            xs.append(x)
-        if matched and xs and _finite(offset_m):
-            self.samples.add(distance_m + sum(xs) / len(xs), offset_m)  # type: ignore[arg-type]
+            x_w = distance_m + x  # type: ignore[operator]
+            seen.append((j, x, x_w, y, self.tracks.match(j, x_w, y + self.lateral_m)))
+        shifts = [self.tracks.y_m[i] - y for _, _, _, y, i in seen if i >= 0]
+        if shifts:
+            self.lateral_m = float(sum(shifts) / len(shifts))
+        for j, _, x_w, y, i in seen:
+            if i >= 0:
+                self.tracks.fuse(i, x_w, y + self.lateral_m)
+            else:
+                self.tracks.start(j, x_w, y + self.lateral_m)
+        if matched and seen and _finite(offset_m):
+            x_mean = sum(s[1] for s in seen) / len(seen)
+            self.samples.add(distance_m + x_mean, offset_m + self.lateral_m)  # type: ignore[operator]
         self.coverage.on_frame(distance_m)
         self.tracks.prune(distance_m - 1.0)
         self.changed()

@@ -22,12 +22,7 @@ from wdopt._numeric import scalar
 from wdopt.models import CutoutDisc
 from wdopt.runtime.controller import INPUT_FAULTS, ControllerBase
 from wdopt.runtime.controllers import _blades_law as law
-from wdopt.runtime.controllers._blades_design import (
-    DesignFunctions,
-    PassDesign,
-    design_pass,
-    wrap_pi,
-)
+from wdopt.runtime.controllers._blades_design import PassDesign, cached_design, wrap_pi
 from wdopt.runtime.controllers._blades_tracks import (
     FAR_M,
     LATE,
@@ -182,11 +177,11 @@ class BladeController(ControllerBase):
         self.stem_radius_m = float(f.stem_radius_m)
         self.row_y_m = tuple(((rows - 1) / 2 - j) * float(f.row_spacing_m) for j in range(rows))
         self.has_hitch = devices.hitch is not None and rig.hitch is not None
+        self.hitch_speed = 0.0 if rig.hitch is None else float(rig.hitch.speed_m_per_s)
         self.disc_tools = tuple(f"disc{j}" for j in range(self.units))
         super().__init__(self.disc_tools + (("hitch",) if self.has_hitch else ()), events)
         self.design: PassDesign | None = None
         self._pipeline: Any = None
-        self._design_fns: DesignFunctions | None = None
         self._law: Any = None
         self._reset_state()
 
@@ -201,6 +196,7 @@ class BladeController(ControllerBase):
         self._lifted = [False] * u
         self._resync_due = [True] * u
         self._hitch_cmd = 0.0 if self.rig.hitch is None else float(self.rig.hitch.safe_position_m)
+        self._hitch_pred = self._hitch_cmd  # where the hitch is when this tick's command acts
         self._odo_faulted = False
         self._odo_prev: tuple[float, float] | None = None
         self._speed_agree = 0
@@ -224,11 +220,9 @@ class BladeController(ControllerBase):
         assert isinstance(blade, CutoutDisc) and rig.camera is not None
         if self._pipeline is None:
             self._pipeline = build_pipeline(rig)
-        if self._design_fns is None:
-            self._design_fns = DesignFunctions(blade, self.stem_radius_m)
         speed_max = rig.travel.speed_max_m_per_s or rig.travel.speed_m_per_s
-        self.design = d = design_pass(
-            self._design_fns, blade, stem_radius_m=self.stem_radius_m, margin_m=self.margin_m,
+        self.design = d = cached_design(
+            blade, stem_radius_m=self.stem_radius_m, margin_m=self.margin_m,
             spacing_min_m=self.spacing_min_m, speed_max_m_per_s=float(speed_max),
             spin_max_rad_per_s=self.spin_max, tick_s=self.tick_s, ratio=self.spin_ratio,
         )  # fmt: skip
@@ -241,6 +235,7 @@ class BladeController(ControllerBase):
             latency_s=self.latency_s, tick_s=self.tick_s, row_y_m=self.row_y_m,
             hitch_min_m=-FAR_M if h is None else float(h.travel_m[0]),
             hitch_max_m=FAR_M if h is None else float(h.travel_m[1]),
+            hitch_speed_m_per_s=self.hitch_speed,
             bandwidth_m=self.bandwidth_m, table_lateral_m=tuple(d.table_lateral_m.tolist()),
             table_clearance_m=tuple(d.table_clearance_m.tolist()),
         )  # fmt: skip
@@ -421,7 +416,7 @@ class BladeController(ControllerBase):
         buf = self._buf
         buf[0], buf[1] = D, v
         buf[2] = 0.0 if self.has_hitch and not self.active["hitch"] else 1.0
-        buf[3] = self._hitch_cmd
+        buf[3], buf[4], buf[5] = self._hitch_cmd, self.ground.lateral_m, self._hitch_pred
         disc = self._disc_in
         for j in range(self.units):
             disc[j] = (self._p[j], self._target[j], self._slack[j])
@@ -433,6 +428,8 @@ class BladeController(ControllerBase):
                 self._act_disc(obs, j, tool, out[j * n : (j + 1) * n])
         if "hitch" in tools:
             self._act_hitch(out[-2], out[-1] > 0.5)
+        step = self.hitch_speed * self.tick_s
+        self._hitch_pred += min(max(self._hitch_cmd - self._hitch_pred, -step), step)
         for i in self.ground.passing(D + v * self.latency_s):
             self._log_pass(i)
 
