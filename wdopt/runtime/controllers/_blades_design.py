@@ -21,10 +21,11 @@ is then the model's best (:meth:`DesignFunctions.best_phase`), and the clearance
 the axis offset (for each planned crop's predicted clearance) is computed at it.
 
 Numbers for rigs/li2015_intrarow.toml (spin_max 3 x 40 rpm = 12.6 rad/s, the simulator's default;
-margin 15 mm, window 0.153 m): the rig's nominal gearing (ratio 1, 10.05 rad/m) needs 0.447 m at
-2.0 km/h, more than the paper's 0.4 m; ratio 0.5 (5.03 rad/m, 20 rpm at 1.5 km/h) needs 0.379 m and
-is predicted to clear a 10 mm stem by 50 mm (40 mm at ratio 1): the design plans around the
-spin limit with a slower pass rather than a faster motor.
+margin 15 mm, tick 10 ms, window 0.153 m): the rig's nominal gearing (ratio 1, 10.05 rad/m) needs
+0.453 m at 2.0 km/h, more than the paper's 0.4 m; the design picks ratio 0.45 (4.52 rad/m, a pass
+at 18 rpm at 1.5 km/h, 24 rpm at 2.0 km/h), which needs 0.378 m and is predicted to clear a 10 mm
+stem by 47.5 mm (40.0 mm at ratio 1, whose cut-out outruns the stem at the window's ends): the
+design plans around the spin limit with a slower pass rather than a faster motor.
 """
 
 from __future__ import annotations

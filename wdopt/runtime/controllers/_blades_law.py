@@ -52,8 +52,9 @@ import numpy as np
 TWO_PI = 2.0 * math.pi
 # Columns of the law's per-disc output.
 OUT = ("cmd", "p_next", "cur", "has_cur", "reachable", "want_lift", "in_window", "lateral",
-       "window", "clearance", "room")  # fmt: skip
-(O_CMD, O_P, O_CUR, O_HAS, O_REACH, O_LIFT, O_WIN, O_LAT, O_W, O_CLEAR, O_ROOM) = range(len(OUT))
+       "window", "clearance", "room", "next_late")  # fmt: skip
+(O_CMD, O_P, O_CUR, O_HAS, O_REACH, O_LIFT, O_WIN, O_LAT, O_W, O_CLEAR, O_ROOM,
+ O_NEXT_LATE) = range(len(OUT))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -118,10 +119,14 @@ def _offset_at(
     c: LawConstants, sx: jax.Array, so: jax.Array, ok: jax.Array, q: jax.Array
 ) -> jax.Array:
     """Kernel average of the offset samples at ground x ``q`` (K,): Epanechnikov weights of width
-    ``bandwidth_m`` plus a 1e-6 inverse-square tail, so the nearest samples decide where no sample
-    is within the width (cheaper than a Gaussian: no exp)."""
+    ``bandwidth_m`` plus a 1e-6 tail falling as the eighth power of the distance beyond the
+    nearest sample's, so the nearest samples decide where none is within the width (cheaper than a
+    Gaussian: no exp; never all zero)."""
     u2 = jnp.square((sx[None, :] - q[:, None]) / c.bandwidth_m)
-    w = jnp.where(ok[None, :], jnp.maximum(1.0 - u2, 0.0) + 1e-6 / (1.0 + u2), 0.0)
+    u2 = jnp.where(ok[None, :], u2, jnp.inf)
+    beyond = u2 - jnp.min(u2, axis=1, keepdims=True)
+    tail = 1e-6 / jnp.square(jnp.square(1.0 + beyond))
+    w = jnp.where(ok[None, :], jnp.maximum(1.0 - u2, 0.0) + tail, 0.0)
     return jnp.sum(w * so[None, :], axis=1) / jnp.maximum(jnp.sum(w, axis=1), 1e-30)
 
 
@@ -162,9 +167,10 @@ def tick_law(c: LawConstants, flat: jax.Array) -> jax.Array:
     sample_ok = sv > 0.5
     sx = sx_w - dist
     q = jnp.concatenate([lead[None], xe[cand].reshape(-1) + lead])
-    follow = jnp.any(sample_ok) & ~hold
-    rows_offset = _offset_at(c, sx, so, sample_ok, q) - machine_y
-    hitch = jnp.where(follow, jnp.clip(rows_offset, c.hitch_min_m, c.hitch_max_m), h_hold)
+    has_samples = jnp.any(sample_ok)
+    rows_offset = jnp.clip(_offset_at(c, sx, so, sample_ok, q) - machine_y, c.hitch_min_m,
+                           c.hitch_max_m)  # fmt: skip
+    hitch = jnp.where(has_samples & ~hold, rows_offset, h_hold)
 
     # The candidates' axis offsets and windows; the current crop.
     rows_y = jnp.asarray(c.row_y_m, f)[:, None]
@@ -191,6 +197,14 @@ def tick_law(c: LawConstants, flat: jax.Array) -> jax.Array:
     reachable = plannable & (
         v * turn <= c.spin_max_rad_per_s * (jnp.maximum(room, 0.0) + v * c.tick_s) + 1e-9
     )
+    # Look-ahead: the crop after the current one, if the disc cannot get from the current one's
+    # exit to its entry, is late already (lifting for it then starts before its window opens).
+    xe_n, w_n = xe_cand[:, 1], window[:, 1]
+    turn_n = jnp.abs(_wrap(c.k_rad_per_m * (w_n + window[:, 0])))  # exit phase -> entry phase
+    gap_n = (xe_n - w_n) - (xe_cand[:, 0] + window[:, 0]) - v * c.tick_s
+    plannable_n = side * lateral[:, 1] >= c.margin_m
+    next_late = has[:, 1] & ~left & (~plannable_n | (
+        v * turn_n > c.spin_max_rad_per_s * jnp.maximum(gap_n, 0.0) + 1e-9))  # fmt: skip
     cmd = jnp.where(has_cur & reachable, goal, target)
     reach_tick = c.spin_max_rad_per_s * c.tick_s
     p_next = jnp.mod(p + jnp.clip(_wrap(cmd - p), -reach_tick, reach_tick), TWO_PI)
@@ -202,13 +216,18 @@ def tick_law(c: LawConstants, flat: jax.Array) -> jax.Array:
     ga, gb = ga - dist, gb - dist
     uncovered = jnp.any((gv > 0.5) & (ga <= lead + reach + lead_lift) & (gb >= lead - reach))
     want_lift = jnp.any(late_here, axis=1) | (has_cur & ~reachable) | uncovered
+    want_lift = want_lift | (next_late & (xe_n <= reach + lead_lift))
     in_window = has_cur & (xe_c <= w_c)
     table_d = jnp.asarray(c.table_lateral_m, f)
     clearance = jnp.interp(side * lat_c, table_d, jnp.asarray(c.table_clearance_m, f))
     per_disc = jnp.stack([cmd, p_next, jnp.where(has_cur, cur, -1).astype(f), has_cur.astype(f),
                           reachable.astype(f), want_lift.astype(f), in_window.astype(f), lat_c,
-                          w_c, clearance, room], axis=1)  # fmt: skip
-    return jnp.concatenate([per_disc.reshape(-1), jnp.stack([hitch[0], follow.astype(f)])])
+                          w_c, clearance, room, jnp.where(next_late, second, -1).astype(f)],
+                         axis=1)  # fmt: skip
+    # The hitch's target (whether held or not: a non-finite one is a fault either way).
+    return jnp.concatenate(
+        [per_disc.reshape(-1), jnp.stack([rows_offset[0], has_samples.astype(f)])]
+    )
 
 
 _COMPILED: dict[tuple[LawConstants, str], Callable[[np.ndarray], jax.Array]] = {}

@@ -206,22 +206,28 @@ class Ground:
     def take(self, rows: list[dict], offset_m: object, matched: bool, distance_m: float) -> int:
         """Fuse one frame's nearest crops (the pipeline's ``rows``) captured at ``distance_m``.
 
-        The machine's lateral position first: the mean of (world y - machine y) over the crops
+        A crop whose box touches the top of the image is left out (only partly in view). The
+        machine's lateral position first: the mean of (world y - machine y) over the crops
         that join a track (the last one when none does); then each crop at world y = its machine
         y + that position.
 
         Returns:
             The number of rows whose crop was unusable (a row out of range, a non-finite position).
         """
-        seen, bad = [], 0
+        seen: list[tuple[int, float, float, float, int]] = []  # row, machine x, world x, y, slot
+        bad = 0
         for r in rows:
             if not r.get("found"):
                 continue
+            box = r.get("box_px")
+            if isinstance(box, list | tuple) and len(box) == 4 and box[1] <= 0:
+                continue  # partly above the image: its centroid is biased; seen whole later
             j, x, y = r.get("row"), r.get("x_m"), r.get("y_m")
             if not (isinstance(j, int) and 0 <= j < self.tracks.rows and _finite(x) and _finite(y)):
                 bad += 1
                 continue
-            x_w = distance_m + x  # type: ignore[operator]
+            assert isinstance(x, float | int) and isinstance(y, float | int)
+            x_w = distance_m + x
             seen.append((j, x, x_w, y, self.tracks.match(j, x_w, y + self.lateral_m)))
         shifts = [self.tracks.y_m[i] - y for _, _, _, y, i in seen if i >= 0]
         if shifts:
@@ -232,8 +238,9 @@ class Ground:
             else:
                 self.tracks.start(j, x_w, y + self.lateral_m)
         if matched and seen and _finite(offset_m):
+            assert isinstance(offset_m, float | int)
             x_mean = sum(s[1] for s in seen) / len(seen)
-            self.samples.add(distance_m + x_mean, offset_m + self.lateral_m)  # type: ignore[operator]
+            self.samples.add(distance_m + x_mean, offset_m + self.lateral_m)
         self.coverage.on_frame(distance_m)
         self.tracks.prune(distance_m - 1.0)
         self.changed()

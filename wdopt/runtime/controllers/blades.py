@@ -24,6 +24,7 @@ from wdopt.runtime.controller import INPUT_FAULTS, ControllerBase
 from wdopt.runtime.controllers import _blades_law as law
 from wdopt.runtime.controllers._blades_design import PassDesign, cached_design, wrap_pi
 from wdopt.runtime.controllers._blades_tracks import (
+    ACTIVE,
     FAR_M,
     LATE,
     Coverage,
@@ -182,6 +183,7 @@ class BladeController(ControllerBase):
         super().__init__(self.disc_tools + (("hitch",) if self.has_hitch else ()), events)
         self.design: PassDesign | None = None
         self._pipeline: Any = None
+        self._frame_shape: tuple[int, ...] | None = None
         self._law: Any = None
         self._reset_state()
 
@@ -266,11 +268,30 @@ class BladeController(ControllerBase):
 
         from wdopt.models import camera as cm
 
+        assert self.rig.camera is not None
         corners = np.asarray(eqx.filter_jit(cm.ground_footprint)(self.rig.camera))
         return float(np.nanmin(corners[2:, 0]))
 
     def detect(self, image: np.ndarray, *, distance_m: float) -> FrameResult:
-        """Run the rig's Li 2015 pipeline on one frame."""
+        """Run the rig's Li 2015 pipeline on one frame.
+
+        A frame whose size differs from the run's first one, or whose aspect ratio is not the
+        camera's (a torn transfer), is a bad frame: the pipeline would map it with a wrong model.
+        """
+        from wdopt.vision.frame import FrameResult
+
+        shape: tuple[int, ...] = tuple(getattr(image, "shape", ()))
+        if len(shape) == 3:
+            cam = self.rig.camera
+            assert cam is not None
+            if self._frame_shape is None:
+                aspect = cam.image_width_px / cam.image_height_px
+                if shape[0] and abs(shape[1] / shape[0] / aspect - 1.0) <= 0.02:
+                    self._frame_shape = shape[:2]
+            if self._frame_shape is None or shape[:2] != self._frame_shape:
+                want = self._frame_shape or (cam.image_height_px, cam.image_width_px)
+                return FrameResult("bad_frame", message=f"corrupt: frame {shape[1]}x{shape[0]} "
+                                   f"px, expected {want[1]}x{want[0]}")  # fmt: skip
         return self._pipeline.process(image)
 
     def wants_frame(self, t_s: float) -> bool:
@@ -326,6 +347,8 @@ class BladeController(ControllerBase):
                 due[j] = True
         if obs.odometry_fault:
             self._odo_faulted = True
+            if obs.detections is not None:
+                self.counts["stale_detections"] += 1  # its capture distance is not trusted
             return
         if self._odo_faulted:
             self._restart(obs.t_s, "odometry recovered")
@@ -424,28 +447,36 @@ class BladeController(ControllerBase):
         out = self._law(buf).tolist()
         n = len(law.OUT)
         for j, tool in enumerate(self.disc_tools):
-            if tool in tools:
-                self._act_disc(obs, j, tool, out[j * n : (j + 1) * n])
-        if "hitch" in tools:
-            self._act_hitch(out[-2], out[-1] > 0.5)
+            o = out[j * n : (j + 1) * n]
+            if not all(map(math.isfinite, o)):
+                if "model" not in self.active[tool]:  # logged once per episode
+                    bad = [name for name, x in zip(law.OUT, o, strict=True) if not math.isfinite(x)]
+                    self.fault(tool, "model", f"non-finite law output {bad}")
+                continue
+            if "model" in self.active[tool]:
+                self.clear(tool, "model")
+            if tool in tools and not self.active[tool]:  # (another disc may have faulted it)
+                self._act_disc(obs, j, tool, o)
+        if self.has_hitch and out[-1] > 0.5:
+            self._act_hitch(out[-2], "hitch" in tools)
         step = self.hitch_speed * self.tick_s
         self._hitch_pred += min(max(self._hitch_cmd - self._hitch_pred, -step), step)
         for i in self.ground.passing(D + v * self.latency_s):
             self._log_pass(i)
 
     def _act_disc(self, obs: Observation, j: int, tool: str, o: list[float]) -> None:
-        if not all(map(math.isfinite, o)):
-            bad = [n for n, x in zip(law.OUT, o, strict=True) if not math.isfinite(x)]
-            self.fault(tool, "model", f"non-finite law output {bad}")
-            return
-        if "model" in self.active[tool]:
-            self.clear(tool, "model")
         has, reachable = o[law.O_HAS] > 0.5, o[law.O_REACH] > 0.5
         discs = self.devices.discs
+        ahead = int(o[law.O_NEXT_LATE])
+        if ahead >= 0 and self.tracks.mode[ahead] == ACTIVE:
+            self._late(obs, j, ahead, "its pass follows the current one too closely", False)
         if has:
             i = int(o[law.O_CUR])
             if not reachable:
-                self._late(obs, j, i, o)
+                room = o[law.O_ROOM]
+                # The stem is in its window already and the disc working: the lift comes late.
+                opened = room + self.tick_s * obs.speed_m_per_s < 0.0 and not self._lifted[j]
+                self._late(obs, j, i, f"room {room:.3f} m", opened)
             elif not self.tracks.planned[i]:
                 self.tracks.planned[i] = True
                 self._log_plan(obs, j, i, o)
@@ -471,18 +502,16 @@ class BladeController(ControllerBase):
             self._lifted[j] = False
             self.counts["lowers"] += 1
 
-    def _late(self, obs: Observation, j: int, i: int, o: list[float]) -> None:
+    def _late(self, obs: Observation, j: int, i: int, why: str, opened: bool) -> None:
+        """Crop ``i`` cannot get its pass: its disc is lifted while it passes (law)."""
         tr = self.tracks
         tr.mode[i] = LATE
         self.ground.changed()
         self.counts["late"] += 1
-        room = o[law.O_ROOM]
-        # The stem is in its window already and the disc working: the lift comes too late.
-        opened = room + self.tick_s * obs.speed_m_per_s < 0.0 and not self._lifted[j]
         self.counts["unprotected"] += int(opened)
+        why = f"{why}, window open" if opened else why
         detail = (f"crop {int(tr.ident[i])} row {j} at {tr.x_m[i]:.3f} m: the disc cannot reach "
-                  f"its pass (room {room:.3f} m{', window open' if opened else ''}): lifted while "
-                  "it passes")  # fmt: skip
+                  f"its pass ({why}): lifted while it passes")  # fmt: skip
         self.events.fault("late", t_s=obs.t_s, detail=detail, tool=self.disc_tools[j])
 
     def _log_plan(self, obs: Observation, j: int, i: int, o: list[float]) -> None:
@@ -508,14 +537,15 @@ class BladeController(ControllerBase):
         self.events.write("pass", t_s=self.t_s, crop=int(tr.ident[i]), row=j, x_m=float(tr.x_m[i]),
                           lifted=lifted, late=bool(tr.mode[i] == LATE))  # fmt: skip
 
-    def _act_hitch(self, target: float, follow: bool) -> None:
-        if not follow:
-            return
+    def _act_hitch(self, target: float, working: bool) -> None:
         if not math.isfinite(target):
-            self.fault("hitch", "model", f"non-finite hitch target {target}")
+            if "model" not in self.active["hitch"]:
+                self.fault("hitch", "model", f"non-finite hitch target {target}")
             return
         if "model" in self.active["hitch"]:
             self.clear("hitch", "model")
+        if not working or self.active["hitch"]:
+            return
         if abs(target - self._hitch_cmd) <= self.hitch_deadband_m:
             return
         ack = self.devices.hitch.command(target)
