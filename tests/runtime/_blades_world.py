@@ -136,7 +136,7 @@ class Run:
 def run_blades(
     rig: Any, layout: FieldLayout, crops: list[Crop], *, km_per_h: float = 2.0,
     distance_m: float | None = None, duration_s: float | None = None, scale: float = 0.5,
-    log_path: Any = None, timer: FakeTimer | None = None, options: dict | None = None,
+    log_path: Any = None, timer: Callable[[], float] | None = None, options: dict | None = None,
     camera_faults: tuple = (), each_tick: Callable[[Any, float], None] | None = None,
     source: Any = None, rig_speed: bool = True,
 ) -> Run:  # fmt: skip
@@ -154,7 +154,8 @@ def run_blades(
     timer = timer or FakeTimer()
     s = open_session(rig, source=source, devices=hw, clock=clock, timer=timer, log_path=log_path,
                      options=options)  # fmt: skip
-    timer.clock = clock  # type: ignore[assignment]
+    if isinstance(timer, FakeTimer):
+        timer.clock = clock  # type: ignore[assignment]
     run = Run(s, camera, source, crops)
 
     def tick() -> bool:

@@ -23,6 +23,11 @@ from wdopt.models import CutoutDisc
 from wdopt.runtime.controller import INPUT_FAULTS, ControllerBase
 from wdopt.runtime.controllers import _blades_law as law
 from wdopt.runtime.controllers._blades_design import PassDesign, cached_design, wrap_pi
+from wdopt.runtime.controllers._blades_settings import (
+    SpeedCheck,
+    frame_size_problem,
+    settings_for,
+)
 from wdopt.runtime.controllers._blades_tracks import (
     ACTIVE,
     FAR_M,
@@ -40,25 +45,11 @@ if TYPE_CHECKING:
     from wdopt.runtime.observation import Observation
     from wdopt.vision.frame import FrameResult
 
-# Speed noise allowed on top of the acceleration limit between two readings (1 % jitter at 2 km/h
-# is 6 mm/s per reading; six sigma of the difference of two).
-SPEED_NOISE_M_PER_S = 0.05
-# Readings in a row that agree before a "speed" fault clears.
-SPEED_SETTLE_READINGS = 5
 # Phase changes smaller than this are not sent (the disc is there already).
 PHASE_DEADBAND_RAD = 1e-3
 # Frames' offsets kept for the hitch law; uncovered-ground intervals passed to the law.
 SAMPLE_CAPACITY = 128
 GAP_CAPACITY = 4
-# Below this speed (m/s) a reading does not count towards clearing a ``speed`` fault.
-SPEED_MOVING = 0.02
-
-
-def _positive(name: str, value: float, unit: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"BladeController: {name} must be finite and > 0 {unit}, got {value}")
-    return v
 
 
 class BladeController(ControllerBase):
@@ -130,57 +121,18 @@ class BladeController(ControllerBase):
         frame_gap_max_m: float | None = None,
         track_capacity: int = 32,
     ) -> None:
-        blade, f = rig.blade, rig.field
-        if not isinstance(blade, CutoutDisc):
-            raise ValueError(f"{rig.source}: BladeController needs a cut-out disc [blade]")
-        if rig.camera is None or f.row_spacing_m is None or f.stem_radius_m is None:
-            raise ValueError(f"{rig.source}: BladeController needs [camera] and [field] "
-                             "row_spacing_mm and stem_radius_mm")  # fmt: skip
-        self.units = int(blade.units)
-        rows = self.units if f.rows is None else int(f.rows)
-        if rows != self.units:
-            raise ValueError(f"{rig.source}: [field] rows ({rows}) must equal [blade] units "
-                             f"({self.units}): one disc per row")  # fmt: skip
-        if devices.discs is None or int(devices.discs.units) != self.units:
-            have = None if devices.discs is None else devices.discs.units
-            raise ValueError(f"BladeController: the devices need discs with {self.units} units "
-                             f"([blade] units), got {have}")  # fmt: skip
-        lo = f.plant_spacing_min_m if f.plant_spacing_min_m is not None else (
-            None if f.plant_spacing_m is None else 0.9 * float(f.plant_spacing_m))  # fmt: skip
-        if lo is None:
-            raise ValueError(f"{rig.source}: BladeController needs [field] plant_spacing_min_mm "
-                             "or plant_spacing_mm")  # fmt: skip
+        self.cfg = cfg = settings_for(
+            rig, devices, spin_ratio=spin_ratio, spin_max_rad_per_s=spin_max_rad_per_s,
+            position_margin_m=position_margin_m, gate_m=gate_m,
+            accel_max_m_per_s2=accel_max_m_per_s2, offset_bandwidth_m=offset_bandwidth_m,
+            hitch_deadband_m=hitch_deadband_m, crop_radius_max_m=crop_radius_max_m,
+            frame_gap_max_m=frame_gap_max_m, track_capacity=track_capacity,
+        )  # fmt: skip
         self.rig, self.devices = rig, devices
-        self.spacing_min_m = float(lo)
-        drive_max = None if blade.drive is None else blade.drive.spin_max_rad_per_s
-        if spin_max_rad_per_s is None:
-            spin_max_rad_per_s = (3.0 * scalar(blade.spin_rad_per_s) if drive_max is None
-                                  else scalar(drive_max))  # fmt: skip
-        self.spin_max = _positive("spin_max_rad_per_s", spin_max_rad_per_s, "rad/s")
-        self.spin_ratio = None if spin_ratio is None else _positive("spin_ratio", spin_ratio, "")
-        self.margin_m = _positive("position_margin_m", position_margin_m, "m")
-        self.gate_m = _positive("gate_m", 0.25 * self.spacing_min_m if gate_m is None else gate_m,
-                                "m")  # fmt: skip
-        self.accel_max = _positive("accel_max_m_per_s2", accel_max_m_per_s2, "m/s^2")
-        self.bandwidth_m = _positive("offset_bandwidth_m", offset_bandwidth_m, "m")
-        self.hitch_deadband_m = _positive("hitch_deadband_m", hitch_deadband_m, "m")
-        self.crop_radius_max_m = _positive("crop_radius_max_m", crop_radius_max_m, "m")
-        gap = 0.5 * self.spacing_min_m if frame_gap_max_m is None else frame_gap_max_m
-        self.frame_gap_max_m = _positive("frame_gap_max_m", gap, "m")
-        if int(track_capacity) < 2 * self.units:
-            raise ValueError(f"BladeController: track_capacity must be >= {2 * self.units} "
-                             f"(two per row), got {track_capacity}")  # fmt: skip
-        self.track_capacity = int(track_capacity)
-        c = rig.control
-        self.latency_s = 0.0 if c is None or c.actuation_latency_s is None else float(
-            c.actuation_latency_s)  # fmt: skip
-        self.tick_s = float(rig.runtime.tick_s)
-        self.stem_radius_m = float(f.stem_radius_m)
-        self.row_y_m = tuple(((rows - 1) / 2 - j) * float(f.row_spacing_m) for j in range(rows))
-        self.has_hitch = devices.hitch is not None and rig.hitch is not None
-        self.hitch_speed = 0.0 if rig.hitch is None else float(rig.hitch.speed_m_per_s)
+        self.units = cfg.units
+        self.speed_check = SpeedCheck(cfg.accel_max)
         self.disc_tools = tuple(f"disc{j}" for j in range(self.units))
-        super().__init__(self.disc_tools + (("hitch",) if self.has_hitch else ()), events)
+        super().__init__(self.disc_tools + (("hitch",) if cfg.has_hitch else ()), events)
         self.design: PassDesign | None = None
         self._pipeline: Any = None
         self._frame_shape: tuple[int, ...] | None = None
@@ -190,7 +142,7 @@ class BladeController(ControllerBase):
     # --- set-up ----------------------------------------------------------------------------------
     def _reset_state(self) -> None:
         u = self.units
-        self.tracks = CropTracks(self.track_capacity, u, self.gate_m)
+        self.tracks = CropTracks(self.cfg.track_capacity, u, self.cfg.gate_m)
         self._p = [0.0] * u
         self._target = [0.0] * u
         self._slack = [0.0] * u
@@ -200,8 +152,6 @@ class BladeController(ControllerBase):
         self._hitch_cmd = 0.0 if self.rig.hitch is None else float(self.rig.hitch.safe_position_m)
         self._hitch_pred = self._hitch_cmd  # where the hitch is when this tick's command acts
         self._odo_faulted = False
-        self._odo_prev: tuple[float, float] | None = None
-        self._speed_agree = 0
         self._trusted_since = -math.inf
         self.counts: dict[str, int] = dict.fromkeys(
             ("detections", "stale_detections", "bad_detections", "plans", "late", "unprotected",
@@ -218,34 +168,34 @@ class BladeController(ControllerBase):
 
         from wdopt.vision import build_pipeline
 
-        rig, blade = self.rig, self.rig.blade
+        rig, blade, cfg = self.rig, self.rig.blade, self.cfg
         assert isinstance(blade, CutoutDisc) and rig.camera is not None
         if self._pipeline is None:
             self._pipeline = build_pipeline(rig)
         speed_max = rig.travel.speed_max_m_per_s or rig.travel.speed_m_per_s
         self.design = d = cached_design(
-            blade, stem_radius_m=self.stem_radius_m, margin_m=self.margin_m,
-            spacing_min_m=self.spacing_min_m, speed_max_m_per_s=float(speed_max),
-            spin_max_rad_per_s=self.spin_max, tick_s=self.tick_s, ratio=self.spin_ratio,
+            blade, stem_radius_m=cfg.stem_radius_m, margin_m=cfg.margin_m,
+            spacing_min_m=cfg.spacing_min_m, speed_max_m_per_s=float(speed_max),
+            spin_max_rad_per_s=cfg.spin_max, tick_s=cfg.tick_s, ratio=cfg.spin_ratio,
         )  # fmt: skip
         h = rig.hitch
         self.law_constants = lc = law.LawConstants(
-            units=self.units, tracks=self.track_capacity, samples=SAMPLE_CAPACITY,
-            gaps=GAP_CAPACITY, radius_m=scalar(blade.radius_m), stem_radius_m=self.stem_radius_m,
-            lateral_m=scalar(blade.axis_lateral_m), margin_m=self.margin_m,
-            k_rad_per_m=d.k_rad_per_m, phase_rad=d.phase_rad, spin_max_rad_per_s=self.spin_max,
-            latency_s=self.latency_s, tick_s=self.tick_s, row_y_m=self.row_y_m,
+            units=cfg.units, tracks=cfg.track_capacity, samples=SAMPLE_CAPACITY,
+            gaps=GAP_CAPACITY, radius_m=scalar(blade.radius_m), stem_radius_m=cfg.stem_radius_m,
+            lateral_m=scalar(blade.axis_lateral_m), margin_m=cfg.margin_m,
+            k_rad_per_m=d.k_rad_per_m, phase_rad=d.phase_rad, spin_max_rad_per_s=cfg.spin_max,
+            latency_s=cfg.latency_s, tick_s=cfg.tick_s, row_y_m=cfg.row_y_m,
             hitch_min_m=-FAR_M if h is None else float(h.travel_m[0]),
             hitch_max_m=FAR_M if h is None else float(h.travel_m[1]),
-            hitch_speed_m_per_s=self.hitch_speed,
-            bandwidth_m=self.bandwidth_m, table_lateral_m=tuple(d.table_lateral_m.tolist()),
+            hitch_speed_m_per_s=cfg.hitch_speed, bandwidth_m=cfg.bandwidth_m,
+            table_lateral_m=tuple(d.table_lateral_m.tolist()),
             table_clearance_m=tuple(d.table_clearance_m.tolist()),
         )  # fmt: skip
         self._law = law.compile_law(lc)
         self._layout = lay = law.Layout(lc)
         self._buf = np.zeros(lay.size, dtype=jnp.result_type(float))
         self._reset_state()
-        coverage = Coverage(self._near_edge_m(), self.crop_radius_max_m, self.frame_gap_max_m,
+        coverage = Coverage(self._near_edge_m(), cfg.crop_radius_max_m, cfg.frame_gap_max_m,
                             GAP_CAPACITY)  # fmt: skip
         self.ground = Ground(self.tracks, OffsetSamples(SAMPLE_CAPACITY), coverage, self._buf,
                              lay.trk, lay.smp, lay.gap)  # fmt: skip
@@ -253,7 +203,7 @@ class BladeController(ControllerBase):
         rt = rig.runtime
         self.safe_phase_rad = d.hold_phase_rad if rt.disc_safe_phase_rad is None else float(
             rt.disc_safe_phase_rad)  # fmt: skip
-        self.events.write("design", t_s=self.t_s, spin_max_rad_per_s=self.spin_max,
+        self.events.write("design", t_s=self.t_s, spin_max_rad_per_s=self.cfg.spin_max,
                           near_edge_m=coverage.near_m, **d.to_json())  # fmt: skip
         discs = self.devices.discs
         for j in range(self.units):
@@ -280,18 +230,11 @@ class BladeController(ControllerBase):
         """
         from wdopt.vision.frame import FrameResult
 
-        shape: tuple[int, ...] = tuple(getattr(image, "shape", ()))
-        if len(shape) == 3:
-            cam = self.rig.camera
-            assert cam is not None
-            if self._frame_shape is None:
-                aspect = cam.image_width_px / cam.image_height_px
-                if shape[0] and abs(shape[1] / shape[0] / aspect - 1.0) <= 0.02:
-                    self._frame_shape = shape[:2]
-            if self._frame_shape is None or shape[:2] != self._frame_shape:
-                want = self._frame_shape or (cam.image_height_px, cam.image_width_px)
-                return FrameResult("bad_frame", message=f"corrupt: frame {shape[1]}x{shape[0]} "
-                                   f"px, expected {want[1]}x{want[0]}")  # fmt: skip
+        assert self.rig.camera is not None
+        shape = tuple(getattr(image, "shape", ()))
+        problem, self._frame_shape = frame_size_problem(shape, self.rig.camera, self._frame_shape)
+        if problem:
+            return FrameResult("bad_frame", message=problem)
         return self._pipeline.process(image)
 
     def wants_frame(self, t_s: float) -> bool:
@@ -325,8 +268,8 @@ class BladeController(ControllerBase):
         self._target[j] = phase_rad
         sent = self._sent[j]
         if math.isfinite(t_s):
-            sent.append((t_s + self.latency_s, phase_rad))
-            while len(sent) > 1 and sent[1][0] <= t_s - self.latency_s:
+            sent.append((t_s + self.cfg.latency_s, phase_rad))
+            while len(sent) > 1 and sent[1][0] <= t_s - self.cfg.latency_s:
                 sent.popleft()
 
     def _disc_ack(self, j: int, ack: Ack, what: str) -> bool:
@@ -365,7 +308,7 @@ class BladeController(ControllerBase):
         """The distance may have a new origin: forget the world, cover the ground again."""
         self._odo_faulted = False
         self.ground.restart()
-        self._odo_prev = None
+        self.speed_check.reset()
         self._trusted_since = t_s
         self.counts["restarts"] += 1
         for tool in self.disc_tools:
@@ -373,28 +316,18 @@ class BladeController(ControllerBase):
         self.events.write("restart", t_s=t_s, reason=why)
 
     def _speed_ok(self, obs: Observation) -> bool:
-        """The tractor cannot change speed faster than accel_max: a jump is a ``speed`` fault."""
-        t, v = obs.t_s, obs.speed_m_per_s
-        prev, self._odo_prev = self._odo_prev, (t, v)
+        """The ``speed`` check (:class:`._blades_settings.SpeedCheck`) of the discs."""
         faulted = "speed" in self.active[self.disc_tools[0]]
-        if prev is None:
-            return not faulted
-        dt = max(t - prev[0], 0.0)
-        plausible = abs(v - prev[1]) <= self.accel_max * dt + SPEED_NOISE_M_PER_S
-        if not faulted:
-            if plausible:
-                return True
-            why = f"speed {prev[1]:.3f} -> {v:.3f} m/s in {dt * 1e3:.0f} ms"
+        why, ends = self.speed_check.check(obs.t_s, obs.speed_m_per_s, faulted=faulted)
+        if why:
             for tool in self.disc_tools:
                 self.fault(tool, "speed", why)
-            self._speed_agree = 0
             return False
-        self._speed_agree = self._speed_agree + 1 if plausible and v >= SPEED_MOVING else 0
-        if self._speed_agree >= SPEED_SETTLE_READINGS:
+        if ends:
             for tool in self.disc_tools:
                 self.clear(tool, "speed")
             return True
-        return False
+        return not faulted
 
     def _take(self, obs: Observation, det: FrameResult) -> None:
         """Fuse a frame's nearest crops into the tracks, its offset into the samples."""
@@ -425,8 +358,8 @@ class BladeController(ControllerBase):
         if not math.isfinite(p_dev):
             gap = math.pi
         assert self.design is not None
-        closing = max(self.spin_max - abs(self.design.k_rad_per_m) * v, 0.0) * max(
-            self.latency_s - self.tick_s, 0.0)  # fmt: skip
+        closing = max(self.cfg.spin_max - abs(self.design.k_rad_per_m) * v, 0.0) * max(
+            self.cfg.latency_s - self.cfg.tick_s, 0.0)  # fmt: skip
         self._p[j] = target
         self._slack[j] = max(gap - closing, 0.0)
 
@@ -438,7 +371,7 @@ class BladeController(ControllerBase):
                 self._resync_due[j] = False
         buf = self._buf
         buf[0], buf[1] = D, v
-        buf[2] = 0.0 if self.has_hitch and not self.active["hitch"] else 1.0
+        buf[2] = 0.0 if self.cfg.has_hitch and not self.active["hitch"] else 1.0
         buf[3], buf[4], buf[5] = self._hitch_cmd, self.ground.lateral_m, self._hitch_pred
         disc = self._disc_in
         for j in range(self.units):
@@ -457,11 +390,11 @@ class BladeController(ControllerBase):
                 self.clear(tool, "model")
             if tool in tools and not self.active[tool]:  # (another disc may have faulted it)
                 self._act_disc(obs, j, tool, o)
-        if self.has_hitch and out[-1] > 0.5:
+        if self.cfg.has_hitch and out[-1] > 0.5:
             self._act_hitch(out[-2], "hitch" in tools)
-        step = self.hitch_speed * self.tick_s
+        step = self.cfg.hitch_speed * self.cfg.tick_s
         self._hitch_pred += min(max(self._hitch_cmd - self._hitch_pred, -step), step)
-        for i in self.ground.passing(D + v * self.latency_s):
+        for i in self.ground.passing(D + v * self.cfg.latency_s):
             self._log_pass(i)
 
     def _act_disc(self, obs: Observation, j: int, tool: str, o: list[float]) -> None:
@@ -475,7 +408,7 @@ class BladeController(ControllerBase):
             if not reachable:
                 room = o[law.O_ROOM]
                 # The stem is in its window already and the disc working: the lift comes late.
-                opened = room + self.tick_s * obs.speed_m_per_s < 0.0 and not self._lifted[j]
+                opened = room + self.cfg.tick_s * obs.speed_m_per_s < 0.0 and not self._lifted[j]
                 self._late(obs, j, i, f"room {room:.3f} m", opened)
             elif not self.tracks.planned[i]:
                 self.tracks.planned[i] = True
@@ -494,7 +427,9 @@ class BladeController(ControllerBase):
             self.counts["disc_commands"] += 1
         if self._slack[j] > 0.0:
             moved = abs(wrap_pi(o[law.O_P] - self._p[j]))
-            self._slack[j] = max(self._slack[j] - (self.spin_max * self.tick_s - moved), 0.0)
+            self._slack[j] = max(
+                self._slack[j] - (self.cfg.spin_max * self.cfg.tick_s - moved), 0.0
+            )
         self._p[j] = o[law.O_P]
         if not lift and self._lifted[j]:
             if not self._disc_ack(j, discs.lift(j, False), "lower"):
@@ -546,7 +481,7 @@ class BladeController(ControllerBase):
             self.clear("hitch", "model")
         if not working or self.active["hitch"]:
             return
-        if abs(target - self._hitch_cmd) <= self.hitch_deadband_m:
+        if abs(target - self._hitch_cmd) <= self.cfg.hitch_deadband_m:
             return
         ack = self.devices.hitch.command(target)
         if self.check_ack("hitch", ack, "command"):
@@ -559,7 +494,7 @@ class BladeController(ControllerBase):
         return {
             "controller": self.name,
             "design": None if self.design is None else self.design.to_json(),
-            "spin_max_rad_per_s": self.spin_max,
+            "spin_max_rad_per_s": self.cfg.spin_max,
             "crops_tracked": self.tracks.created,
             **self.counts,
             "track_overflow": self.tracks.overflow,
