@@ -16,9 +16,8 @@ pins itself to one core. It measures:
 
 Frames: a warm-up run renders the simulated camera's frames at the machine's true distance and
 keeps them; the timed runs are served those frames from memory at their capture times (the same
-odometry seed, so the same times), so the tick work holds what a robot's tick holds (a camera
-driver hands over a buffer; rendering is the simulation's cost, and the run loop reads the source
-inside the tick).
+odometry seed, so the same times): the run loop leaves the camera's time out of the tick work
+anyway, this only keeps the benchmark short.
 """
 
 from __future__ import annotations
@@ -100,6 +99,7 @@ class Timed:
     def __call__(self, buf):
         t0 = time.perf_counter()
         out = self.law(buf)
+        out.block_until_ready()  # the dispatch returns at once; the tick waits for the result
         self.s.append(time.perf_counter() - t0)
         return out
 
@@ -141,9 +141,10 @@ def ticks(km_per_h: float, scale: float) -> dict[str, object]:
                     law_times.append(c._law)
 
             run = run_blades(rig, layout, crops, km_per_h=km_per_h, source=Recorded(frames),
-                             timer=timer, log_path=log, each_tick=wrap)  # fmt: skip
+                             scale=scale, timer=timer, log_path=log, each_tick=wrap)  # fmt: skip
             st = run.session.runner.stats
-            out[name] = {**_stats(st.tick_work_s), "overruns": st.overruns}
+            out[name] = {**_stats(st.tick_work_s), "overruns": st.overruns,
+                         "faults": dict(run.summary["faults"])}  # fmt: skip
             if law_times:
                 out[f"{name}_law"] = _stats(law_times[0].s)
             p = passes(rig, run)
@@ -171,9 +172,10 @@ def main() -> None:
           f"{args.km_per_h} km/h")  # fmt: skip
     for name in ("wall", "wall_logged", "thread_cpu"):
         r = res[name]
+        cut, lifted = res[name + "_cut"], res[name + "_lifted"]
         print(f"tick work ({name}): median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms, "
-              f"max {r['max_ms']:.2f} ms over {r['n']} ticks, {r['overruns']} overruns; "
-              f"stems cut {res[name + '_cut']}, crops passed lifted {res[name + '_lifted']}")  # fmt: skip
+              f"max {r['max_ms']:.2f} ms over {r['n']} ticks, {r['overruns']} overruns, "
+              f"faults {r['faults']}; stems cut {cut}, crops passed lifted {lifted}")  # fmt: skip
         if f"{name}_law" in res:
             law = res[f"{name}_law"]
             print(f"  law call: median {law['median_ms']:.3f} ms, p99 {law['p99_ms']:.3f} ms")

@@ -3,8 +3,9 @@
 Field: three rows of crops at Li's 0.4-0.5 m spacing, rows 40 mm left of the machine centre and
 curving by +-20 mm over 7 m of row (``row_drift``), the tractor weaving by +-15 mm over 5 m of
 travel (``weave``: the SimCamera's lateral offset): the rows' offset at the blades changes by both.
-The camera sees the true field (the run loop hands the source the odometry reading, which a fault
-corrupts; :class:`TrueView` gives the camera the machine's true distance instead).
+The camera sees the true field (:class:`TrueView`, as ``open_session`` wraps a SimCamera, gives it
+the machine's true distance, not the odometry reading a fault corrupts) and keeps its frames;
+frames are rendered at ``scale`` and the run loop told their size.
 
 Truth: each disc's phase and lift and the hitch's position at any time come from replaying the
 acknowledged commands of the simulated devices' records on fresh devices of the same parameters,
@@ -152,8 +153,10 @@ def run_blades(
             camera.fail(kind, from_s=a, until_s=b, **kw)
         source = TrueView(camera, hw.odometry)
     timer = timer or FakeTimer()
+    cam = rig.camera
+    shape = (round(cam.image_height_px * scale), round(cam.image_width_px * scale))
     s = open_session(rig, source=source, devices=hw, clock=clock, timer=timer, log_path=log_path,
-                     options=options)  # fmt: skip
+                     options=options, frame_shape=shape)  # fmt: skip
     if isinstance(timer, FakeTimer):
         timer.clock = clock  # type: ignore[assignment]
     run = Run(s, camera, source, crops)

@@ -14,7 +14,6 @@ from wdopt._numeric import scalar
 from wdopt.models import CutoutDisc
 
 if TYPE_CHECKING:
-    from wdopt.models.camera import PinholeCamera
     from wdopt.rigs import Rig
 
 # Speed noise allowed on top of the acceleration limit between two readings (1 % jitter at 2 km/h
@@ -169,26 +168,3 @@ class SpeedCheck:
         moving = speed_m_per_s >= SPEED_MOVING_M_PER_S
         self._agree = self._agree + 1 if plausible and moving else 0
         return "", self._agree >= SPEED_SETTLE_READINGS
-
-
-def frame_size_problem(
-    shape: tuple[int, ...], camera: PinholeCamera, first: tuple[int, ...] | None
-) -> tuple[str, tuple[int, ...] | None]:
-    """Whether a frame's size can be mapped with the camera model.
-
-    The first frame must have the camera's aspect ratio (within 2 %: a scaled camera is fine);
-    every later one the first one's size (a torn transfer is smaller).
-
-    Returns:
-        (the problem or "", the size every frame must have from now on).
-    """
-    if len(shape) != 3:
-        return "", first  # the pipeline's own check reports it
-    if first is None:
-        aspect = camera.image_width_px / camera.image_height_px
-        if shape[0] and abs(shape[1] / shape[0] / aspect - 1.0) <= 0.02:
-            first = shape[:2]
-    if first is None or shape[:2] != first:
-        want = first or (camera.image_height_px, camera.image_width_px)
-        return f"corrupt: frame {shape[1]}x{shape[0]} px, expected {want[1]}x{want[0]}", first
-    return "", first

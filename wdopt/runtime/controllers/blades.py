@@ -23,11 +23,7 @@ from wdopt.models import CutoutDisc
 from wdopt.runtime.controller import INPUT_FAULTS, ControllerBase
 from wdopt.runtime.controllers import _blades_law as law
 from wdopt.runtime.controllers._blades_design import PassDesign, cached_design, wrap_pi
-from wdopt.runtime.controllers._blades_settings import (
-    SpeedCheck,
-    frame_size_problem,
-    settings_for,
-)
+from wdopt.runtime.controllers._blades_settings import SpeedCheck, settings_for
 from wdopt.runtime.controllers._blades_tracks import (
     ACTIVE,
     FAR_M,
@@ -135,7 +131,6 @@ class BladeController(ControllerBase):
         super().__init__(self.disc_tools + (("hitch",) if cfg.has_hitch else ()), events)
         self.design: PassDesign | None = None
         self._pipeline: Any = None
-        self._frame_shape: tuple[int, ...] | None = None
         self._law: Any = None
         self._reset_state()
 
@@ -223,18 +218,7 @@ class BladeController(ControllerBase):
         return float(np.nanmin(corners[2:, 0]))
 
     def detect(self, image: np.ndarray, *, distance_m: float) -> FrameResult:
-        """Run the rig's Li 2015 pipeline on one frame.
-
-        A frame whose size differs from the run's first one, or whose aspect ratio is not the
-        camera's (a torn transfer), is a bad frame: the pipeline would map it with a wrong model.
-        """
-        from wdopt.vision.frame import FrameResult
-
-        assert self.rig.camera is not None
-        shape = tuple(getattr(image, "shape", ()))
-        problem, self._frame_shape = frame_size_problem(shape, self.rig.camera, self._frame_shape)
-        if problem:
-            return FrameResult("bad_frame", message=problem)
+        """Run the rig's Li 2015 pipeline on one frame (the run loop checked its size)."""
         return self._pipeline.process(image)
 
     def wants_frame(self, t_s: float) -> bool:
@@ -377,7 +361,7 @@ class BladeController(ControllerBase):
         for j in range(self.units):
             disc[j] = (self._p[j], self._target[j], self._slack[j])
         self.ground.write_gaps(D - 1.0)
-        out = self._law(buf).tolist()
+        out = np.asarray(self._law(buf)).tolist()  # (faster than jax.Array.tolist)
         n = len(law.OUT)
         for j, tool in enumerate(self.disc_tools):
             o = out[j * n : (j + 1) * n]
