@@ -258,7 +258,7 @@ def passes(rig: Any, run: Run) -> Passes:
     key = pts.size
     if key not in _DISTANCE_FNS:
         _DISTANCE_FNS[key] = jax.jit(lambda p: disc_signed_distance_m(rig.blade, p))
-    clearance = np.asarray(_DISTANCE_FNS[key](pts)) - STEM_RADIUS_M
+    clearance = np.asarray(_DISTANCE_FNS[key](pts)) - float(rig.field.stem_radius_m)
     a = m // 2
     offset = np.array([row_drift(x) - weave(x) for x in xs])
     return Passes(crops, clearance, lifted, h[:, a], offset, times.reshape(n, m)[:, a])

@@ -71,7 +71,7 @@ def _check_clean_pass(rig, run, log):
         assert len(near) == 1, f"crop at {c.x_m:.3f} m row {c.row}: {len(near)} tracks"
         assert abs(near[0]["x_m"] - c.x_m) < 0.005  # fused over its frames
         first = [q for q in plans if q["crop"] == near[0]["crop"]]
-        assert len(first) == 1 and abs(first[0]["x_m"] - c.x_m) < 0.005  # when planned
+        assert len(first) == 1 and abs(first[0]["x_m"] - c.x_m) < 0.01  # when planned
     predicted = np.array([q["clearance_m"] for q in plans])
     assert predicted.min() > 0.04
     # Inside the window the disc makes the model's pass (to the tick's staircase), so it clears

@@ -5,9 +5,10 @@ whose x origin is the blade axis, and the rows' lateral offset) -> world positio
 distance at capture -> crop tracks, associated frame to frame (:mod:`._blades_tracks`) -> per disc,
 each tick, one compiled law (:mod:`._blades_law`): the phase command that holds the cut-out over
 the stem while it passes, timed by travelled distance, speed and the actuation latency (never the
-wall clock), and whether the disc must be lifted -> the hitch's target from the offset at the
-blade axis's ground position. The pass itself (gearing of the phase to the distance, its phase and
-predicted clearance) is designed at start-up with the blade model (:mod:`._blades_design`).
+wall clock), and whether the disc must be lifted -> the hitch's target: the rows' offset at the
+blade axis's ground position less the tractor's sideways motion the tracked crops show. The pass
+itself (the phase geared to the distance, its phase and predicted clearance) is designed at
+start-up with the blade model (:mod:`._blades_design`).
 """
 
 from __future__ import annotations
@@ -55,14 +56,18 @@ class BladeController(ControllerBase):
     pipeline numbers them) and ``hitch`` when the rig has one. The camera rides on the tractor;
     the hitch shifts the blade set, so its target is the rows' offset itself.
 
-    When it cannot act in time: a crop whose pass the disc cannot reach (from its predicted phase at
-    no more than spin_max before the window opens: spacing too short for the speed, a crop first
-    seen late, a disc coming back from a safe state off its phase, an axis offset on the wrong side
-    of the stem) is *late*: a ``late`` fault is logged and counted, and that disc alone is lifted
-    from two ticks before the crop's window until it has passed, then lowered again; the other
-    discs go on. If the window had already opened when the lift takes effect the crop is also
-    counted ``unprotected``. The discs also stay lifted over ground the camera did not cover
-    (after a restart, a gap between frames): a crop there may never have been seen.
+    When it cannot act in time: a crop whose pass the disc cannot reach (turning at most spin_max
+    from its predicted phase, it would not be at the pass's entry phase one tick before the window
+    opens: crops closer together than the design's spacing at this speed, found as soon as both
+    are tracked; a crop first seen late; a disc back from a safe state off its phase; an axis
+    offset on the wrong side of the stem) is *late*: a ``late`` fault names the crop and why, the
+    summary counts it, and that disc alone is lifted while the crop's longest possible window
+    (``R + r + margin``, plus two ticks of lead) covers the axis, then lowered; the other discs go
+    on, and the crop is spared by the lift rather than the cut-out. A late crop whose window had
+    already opened, with the disc down, when the lift acts is also counted ``unprotected``. The
+    discs also stay lifted over ground the camera did not cover (before the first frame, after an
+    odometry restart, between frames further apart than ``frame_gap_max_m``): a crop there may
+    never have been seen.
 
     Faults: odometry, frame and deadline faults put the discs in their safe state (rig
     ``[runtime] disc_safe``: ``lift``, or ``hold`` at the crop-safe phase) and not the hitch, which
