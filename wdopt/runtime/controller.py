@@ -111,6 +111,8 @@ class ControllerBase:
         if not was_safe:
             self.safe_entries.append((self.t_s, tool, f"{kind}: {detail}"))
             self._send_safe(tool)
+        elif kind == "actuator":  # already safe: the actuator fault clears only on a new safe ack
+            self._send_safe(tool)
 
     def clear(self, tool: str, kind: str) -> None:
         """Clear fault ``kind`` on ``tool``; log the recovery when it was the last one."""
