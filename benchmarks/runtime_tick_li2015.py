@@ -24,54 +24,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _runtime_startup import one_core, startup
+
 ROOT = Path(__file__).resolve().parents[1]
 RIG_PATH = ROOT / "rigs" / "li2015_intrarow.toml"
 sys.path.insert(0, str(ROOT / "tests" / "runtime"))  # the tests' field and truth
-
-
-def _one_core() -> str:
-    cpus = sorted(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpus[0]})
-    return f"core {cpus[0]} of {len(cpus)}"
-
-
-def _startup_child() -> None:
-    """Child: time the start-up and print it as JSON."""
-    t0 = time.perf_counter()
-    _one_core()
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    from wdopt import rigs
-    from wdopt.runtime.session import open_session
-
-    rig = rigs.load(RIG_PATH)
-    t1 = time.perf_counter()
-    s = open_session(rig, source=None)
-    s.controller.start()
-    t2 = time.perf_counter()
-    print(json.dumps({"imports_s": t1 - t0, "start_s": t2 - t1, "total_s": t2 - t0}))
-
-
-def startup() -> tuple[dict[str, float], dict[str, float]]:
-    """Cold and warm start-up, each in a fresh process sharing one new cache folder."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "WDOPT_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
-        out = []
-        for _ in range(2):
-            proc = subprocess.run(
-                [sys.executable, __file__, "--startup-child"],
-                env=env, capture_output=True, text=True, check=True,
-            )  # fmt: skip
-            out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-        return out[0], out[1]
 
 
 class Recorded:
@@ -157,13 +120,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--km-per-h", type=float, default=2.0)
     ap.add_argument("--scale", type=float, default=1.0, help="frame scale (1: the rig's 640x480)")
-    ap.add_argument("--startup-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.startup_child:
-        _startup_child()
-        return
-    where = _one_core()
-    cold, warm = startup()
+    where = one_core()
+    cold, warm = startup(RIG_PATH)
     print(f"blade controller (Li 2015), {where}")
     print(f"start-up: cold {cold['start_s']:.2f} s ({cold['total_s']:.2f} s with imports), "
           f"warm {warm['start_s']:.2f} s ({warm['total_s']:.2f} s with imports)")  # fmt: skip

@@ -23,55 +23,17 @@ robot's tick holds (a camera driver hands over a buffer; rendering is the simula
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _runtime_startup import one_core, startup
+
 ROOT = Path(__file__).resolve().parents[1]
 RIG_PATH = ROOT / "rigs" / "xiong2017_laser.toml"
 PAPER_TRAY_S = 41.31  # Xiong 2017 Table 1, one tray of 36 weeds
-
-
-def _one_core() -> str:
-    cpus = sorted(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpus[0]})
-    return f"core {cpus[0]} of {len(cpus)}"
-
-
-def _startup_child() -> None:
-    """Child: time the start-up and print it as JSON."""
-    t0 = time.perf_counter()
-    _one_core()
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    from wdopt import rigs
-    from wdopt.runtime.session import open_session
-
-    rig = rigs.load(RIG_PATH)
-    t1 = time.perf_counter()
-    s = open_session(rig, source=None, options={"step_m": 0.2})
-    s.controller.start()
-    t2 = time.perf_counter()
-    print(json.dumps({"imports_s": t1 - t0, "start_s": t2 - t1, "total_s": t2 - t0}))
-
-
-def startup() -> tuple[dict[str, float], dict[str, float]]:
-    """Cold and warm start-up, each in a fresh process sharing one new cache folder."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "WDOPT_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
-        out = []
-        for _ in range(2):
-            proc = subprocess.run(
-                [sys.executable, __file__, "--startup-child"],
-                env=env, capture_output=True, text=True, check=True,
-            )  # fmt: skip
-            out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-        return out[0], out[1]
 
 
 class CachedCamera:
@@ -170,16 +132,12 @@ def ticks(trays: int) -> dict[str, dict[str, list]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trays", type=int, default=3, help="tray runs (seeds) to time")
-    ap.add_argument("--startup-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.startup_child:
-        _startup_child()
-        return
     import numpy as np
 
-    where = _one_core()
+    where = one_core()
     print(f"laser controller (Xiong 2017), {where}, tick 10 ms, step 200 mm")
-    cold, warm = startup()
+    cold, warm = startup(RIG_PATH, {"step_m": 0.2})
     for name, r in (("cold cache", cold), ("warm cache", warm)):
         print(f"start-up, {name}: controller {r['start_s']:.2f} s (plan law + pipeline); "
               f"process {r['total_s']:.2f} s incl. imports {r['imports_s']:.2f} s")  # fmt: skip

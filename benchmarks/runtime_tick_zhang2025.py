@@ -27,53 +27,17 @@ a camera driver hands over a buffer, rendering is the simulation's cost.
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _runtime_startup import one_core, startup
+
 ROOT = Path(__file__).resolve().parents[1]
 RIG_PATH = ROOT / "rigs" / "zhang2025_corn.toml"
-
-
-def _one_core() -> str:
-    cpus = sorted(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpus[0]})
-    return f"core {cpus[0]} of {len(cpus)}"
-
-
-def _startup_child() -> None:
-    """Child: time the start-up and print it as JSON."""
-    t0 = time.perf_counter()
-    _one_core()
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    from wdopt import rigs
-    from wdopt.runtime.session import open_session
-
-    rig = rigs.load(RIG_PATH)
-    t1 = time.perf_counter()
-    s = open_session(rig, source=None)
-    s.controller.start()
-    t2 = time.perf_counter()
-    print(json.dumps({"imports_s": t1 - t0, "start_s": t2 - t1, "total_s": t2 - t0}))
-
-
-def startup() -> tuple[dict[str, float], dict[str, float]]:
-    """Cold and warm start-up, each in a fresh process sharing one new cache folder."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "WDOPT_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
-        out = []
-        for _ in range(2):
-            proc = subprocess.run([sys.executable, __file__, "--startup-child"], env=env,
-                                  capture_output=True, text=True, check=True)  # fmt: skip
-            out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-        return out[0], out[1]
 
 
 class Recorded:
@@ -212,13 +176,9 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=0.5)
     ap.add_argument("--realtime", type=float, default=15.0,
                     help="seconds of a run on the real clock (0: none)")  # fmt: skip
-    ap.add_argument("--startup-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.startup_child:
-        _startup_child()
-        return
-    print(f"pinned to {_one_core()}")
-    cold, warm = startup()
+    print(f"pinned to {one_core()}")
+    cold, warm = startup(RIG_PATH)
     for name, r in (("cold", cold), ("warm", warm)):
         print(
             f"start-up {name}: session + start {r['start_s']:.2f} s (process total "
