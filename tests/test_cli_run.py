@@ -85,3 +85,31 @@ def test_a_simulated_run_logs_and_replays_to_the_same_commands(capsys, tmp_path)
     assert code == 0 and "same commands" in out
     code, _, err = run(capsys, "replay", log, "--run", "3")
     assert code == 2 and "holds 2 run(s), no run 3" in err
+
+
+ZHANG = str(RIGS / "zhang2025_corn.toml")
+
+
+def test_run_on_the_serial_line_to_an_emulated_microcontroller(capsys, tmp_path):
+    """`--serial`: the same controller on hardware devices over a real pseudo-terminal pair, on
+    the wall clock, against the emulated microcontroller (watchdog, encoder stream)."""
+    import json
+
+    from wdopt import rigs
+    from wdopt.runtime.hardware import safe_setpoints
+    from wdopt.runtime.serial import EmulatedDevice
+
+    rig = rigs.load(ZHANG)
+    speed = float(rig.travel.speed_m_per_s)
+    with EmulatedDevice(safe_setpoints(rig), speed_m_per_s=lambda _t: speed) as mcu:
+        code, out, err = run(capsys, "run", "--rig", ZHANG, "--serial", mcu.port,
+                             "--duration", "1.0", "--json", "--quiet")  # fmt: skip
+        snap = mcu.snapshot()
+    summary = json.loads(out)
+    assert code in (0, 1), err
+    assert summary["devices"] == f"serial {mcu.port}"
+    assert summary["ticks"] >= 90 and summary["commands"] > 0
+    assert summary["distance_m"] > 0.3  # the MCU's encoder (its count since boot)
+    assert snap.applied > 0  # the MCU received set-points
+    # At the end of the run the controller put the tines at their safe spin.
+    assert snap.setpoints["tine_spin"] == pytest.approx(float(rig.runtime.tine_safe_spin_rad_per_s))

@@ -64,11 +64,6 @@ def run(args: argparse.Namespace) -> int:
         source_name=args.source,
     )  # fmt: skip
     live = sys.stderr.isatty() and not args.quiet
-    try:
-        session.arm()
-    except RuntimeError as exc:
-        session.close()
-        raise CliError(f"--serial {args.serial}: {exc}") from None
 
     def status(runner: Any) -> None:
         if live:
@@ -82,6 +77,10 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except KeyboardInterrupt:
         stats = session.runner.stats
+    except RuntimeError as exc:  # the microcontroller did not arm
+        if args.serial is None:
+            raise
+        raise CliError(f"--serial {args.serial}: {exc}") from None
     finally:
         session.close()
     if live:

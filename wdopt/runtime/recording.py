@@ -12,7 +12,7 @@ observations.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -102,6 +102,8 @@ class DeviceSet:
     lasers: tuple[Any, ...] = ()
     platform: Any = None
     inventory: dict[str, dict[str, Any]] = field(default_factory=dict)
+    poll: Callable[[], Any] | None = None
+    """The hardware link's poll (run once a tick by the run loop), or None for simulated ones."""
 
     def actuators(self) -> list[Any]:
         return [d for _, _, d in _names(self)]
@@ -117,7 +119,9 @@ def inventory(devices: Any) -> dict[str, dict[str, Any]]:
 
 def recorded(devices: Any, events: Events, clock: Any) -> DeviceSet:
     """Wrap every actuator of ``devices`` so that each call is logged."""
-    out = DeviceSet(devices.odometry, inventory=inventory(devices))
+    out = DeviceSet(
+        devices.odometry, inventory=inventory(devices), poll=getattr(devices, "poll", None)
+    )
     for f, name, d in _names(devices):
         w = _Recorded(name, d, events, clock)
         if f in SINGLE:

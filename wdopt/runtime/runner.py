@@ -103,6 +103,9 @@ class Runner:
         self._history: deque[tuple[float, float]] = deque(maxlen=256)  # (t, trusted distance)
         self.distance_m = math.nan
         self.speed_m_per_s = math.nan
+        self.on_start: Callable[[], None] | None = None
+        """Called after the controller started, before the first tick (the session arms a
+        microcontroller there); the run's time and distance count from its end."""
 
     def _distance_at(self, t_s: float) -> float:
         """The trusted distance at an earlier time, interpolated from the recent ticks."""
@@ -189,14 +192,17 @@ class Runner:
 
         On a :class:`VirtualClock` the loop advances the clock by one tick per tick; on a real
         clock it sleeps to the next tick (a late tick starts at once). The controller is started
-        before the first tick and its tools made safe after the last (also on an exception).
+        (and ``on_start`` called) before the first tick, and its tools made safe after the last
+        (also on an exception); ``duration_s`` counts from the first tick.
         """
-        t0 = self.clock.now_s()
         virtual = isinstance(self.clock, VirtualClock)
-        next_status = time.monotonic()
-        self.controller.start()
         reason = "end of run"
+        self.controller.start()
         try:
+            if self.on_start is not None:
+                self.on_start()  # e.g. arm the microcontroller, once the laws are compiled
+            t0 = self.clock.now_s()
+            next_status = time.monotonic()
             while True:
                 if duration_s is not None and self.clock.now_s() - t0 >= duration_s - 1e-9:
                     break

@@ -58,17 +58,34 @@ class Session:
         arm()
         end = time.monotonic() + timeout_s
         bus = self.hardware.bus
+        resent = False
         while time.monotonic() < end:
             self.hardware.poll()
             if bus.link_ok() and bus.link.device_mode == "RUN":
-                return
+                if not resent:
+                    # What the controller sent before the link was up (its safe state at start,
+                    # during compilation without heartbeats) went unacknowledged: send it again.
+                    self.hardware.safe_all()
+                    resent = True
+                elif not any(bus.fault(ch) or bus.is_pending(ch) for ch in bus.safe_setpoints()):
+                    return
             time.sleep(0.002)
         raise RuntimeError(
             f"the microcontroller did not arm within {timeout_s:g} s (link "
             f"{bus.link.state}, mode {bus.link.device_mode})"
         )
 
-    def close(self) -> None:
+    def close(self, *, flush_s: float = 0.3) -> None:
+        """Close the source, the log and the devices; hardware devices first get up to
+        ``flush_s`` (wall time) to have the last commands (the safe state of ``stop``)
+        acknowledged; without, the microcontroller's watchdog takes the safe state anyway."""
+        bus = getattr(self.hardware, "bus", None)
+        if bus is not None:
+            end = time.monotonic() + flush_s
+            channels = list(bus.safe_setpoints())
+            while time.monotonic() < end and any(bus.is_pending(ch) for ch in channels):
+                self.hardware.poll()
+                time.sleep(0.002)
         close = getattr(self.hardware, "close", None)
         if close is not None:
             close()
@@ -153,4 +170,7 @@ def open_session(
     rec = recorded(devices, events, clock)
     controller = controller_for(rig, rec, events, **options)
     runner = Runner(rig, controller, rec, source, clock, events, timer=timer, **runner_options)
-    return Session(rig, clock, events, devices, rec, controller, runner, source, log)
+    session = Session(rig, clock, events, devices, rec, controller, runner, source, log)
+    if hasattr(devices, "arm"):
+        runner.on_start = session.arm
+    return session
