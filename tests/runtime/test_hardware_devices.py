@@ -224,22 +224,24 @@ def test_platform_steps_and_reports_motion_through_the_encoder(rigs):
         p = devs.platform
         pump(devs, lambda _: p.is_stopped())
         assert p.is_stopped() and p.position_m() == 0.0
-        assert p.step(0.02).acknowledged
+        # 0.1 m at 0.137 m/s: 0.73 s of motion, long enough on a loaded machine for the second
+        # step to reach the device while the first moves it (a 20 mm step was over too soon).
+        assert p.step(0.1).acknowledged
         assert not p.is_stopped() and p.step(0.02).refused == "platform moving"
         devs.bus.send("platform_step", 0.02)  # past the host's check: the device refuses it too
         pump(devs, lambda _: devs.bus.fault("platform_step") == "NAK busy")
         assert devs.bus.fault("platform_step") == "NAK busy"
         pump(devs, lambda _: dev.snapshot().platform_moving)
         assert not p.is_stopped()
-        pump(devs, lambda _: p.is_stopped())
-        assert p.is_stopped() and p.position_m() == pytest.approx(0.02, abs=1e-5)
+        pump(devs, lambda _: p.is_stopped(), timeout_s=3.0)
+        assert p.is_stopped() and p.position_m() == pytest.approx(0.1, abs=1e-5)
         r = devs.odometry.read()
-        assert r.ok and r.distance_m == pytest.approx(0.02, abs=1e-5) and r.speed_m_per_s == 0.0
-        assert dev.snapshot().setpoints["platform_step"] == 0.02
+        assert r.ok and r.distance_m == pytest.approx(0.1, abs=1e-5) and r.speed_m_per_s == 0.0
+        assert dev.snapshot().setpoints["platform_step"] == 0.1
         ack = p.step(0.01)  # sent; its Ack is the verdict so far: the refused one
         assert not ack.acknowledged and ack.value == 0.01
         pump(devs, lambda _: p.is_stopped() and not devs.bus.fault("platform_step"))
-        assert p.position_m() == pytest.approx(0.03, abs=1e-5)
+        assert p.position_m() == pytest.approx(0.11, abs=1e-5)
         assert devs.bus.fault("platform_step") == "" and p.step(0.01).acknowledged
         assert p.step(-1.0).refused == "step length must be finite and > 0"
 
