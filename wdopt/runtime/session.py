@@ -5,6 +5,7 @@ What ``wdopt run`` and the closed-loop tests both use, so a test runs what a use
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -44,6 +45,32 @@ class Session:
     runner: Runner
     source: FrameSource | None
     log: RunLog | None
+    _armed: bool = False
+    _last_arm_s: float = -math.inf
+
+    def poll_and_rearm(self, *, every_s: float = 0.5) -> Any:
+        """Poll the hardware link (the run loop's per-tick poll); re-arm a microcontroller whose
+        watchdog put it in its safe state once the link is up again (at most every ``every_s``).
+
+        A stalled host (a slow first frame, a loaded computer) lets the watchdog trip; the
+        microcontroller then refuses every command, the controller's tools fault into their safe
+        state, and without a new ARM they would stay there for the rest of the run. Re-arming only
+        once the link is up again means the host is alive; the tools leave their safe state by
+        the controller's own rules (a safe command acknowledged first).
+        """
+        events = self.hardware.poll()
+        bus = self.hardware.bus
+        now = time.monotonic()
+        if (
+            self._armed
+            and bus.link_ok()
+            and bus.link.device_mode == "SAFE"
+            and now - self._last_arm_s >= every_s
+        ):
+            self.hardware.arm()
+            self._last_arm_s = now
+            self.events.write("rearm", t_s=self.clock.now_s(), reason="microcontroller in SAFE")
+        return events
 
     def arm(self, *, timeout_s: float = 1.0) -> None:
         """Arm a microcontroller (hardware devices) and wait until it says it runs.
@@ -68,6 +95,7 @@ class Session:
                     self.hardware.safe_all()
                     resent = True
                 elif not any(bus.fault(ch) or bus.is_pending(ch) for ch in bus.safe_setpoints()):
+                    self._armed, self._last_arm_s = True, time.monotonic()
                     return
             time.sleep(0.002)
         raise RuntimeError(
@@ -173,4 +201,5 @@ def open_session(
     session = Session(rig, clock, events, devices, rec, controller, runner, source, log)
     if hasattr(devices, "arm"):
         runner.on_start = session.arm
+        rec.poll = session.poll_and_rearm
     return session
