@@ -83,7 +83,6 @@ class ControllerBase:
         self.safe_entries: list[tuple[float, str, str]] = []
         self._safe_acked: dict[str, bool] = {t: True for t in tools}
         self._retry: dict[str, int] = {t: 0 for t in tools}
-        self._frame_seen_ok = False
         self.t_s = math.nan
 
     # --- to implement ----------------------------------------------------------------------

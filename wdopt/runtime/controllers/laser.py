@@ -247,20 +247,11 @@ class LaserController(ControllerBase):
                 self.fault(tool, "actuator", "safe state at start not acknowledged")
 
     def detect(self, image: np.ndarray, *, distance_m: float) -> FrameResult:
-        """Run the rig's vision pipeline on one frame; a frame of another size than the rig
-        camera's is a bad frame (a torn transfer: a pipeline would rescale it and misplace every
-        weed by the ratio, and the lasers would aim there)."""
-        from wdopt.vision.frame import FrameResult
-
-        cam = self.rig.camera
-        if self._pipeline is None or cam is None:
+        """Run the rig's vision pipeline on one frame (the run loop has checked it, its size
+        against the rig camera's included: a torn frame would misplace every weed)."""
+        if self._pipeline is None:
             raise RuntimeError(f"{self.rig.source}: no vision pipeline (no [camera], or not "
                                "started)")  # fmt: skip
-        want = (int(cam.image_height_px), int(cam.image_width_px))
-        shape = getattr(image, "shape", ())
-        if tuple(shape[:2]) != want:
-            return FrameResult("bad_frame", message=f"frame corrupt: shape {shape}, the "
-                               f"camera's is {want[0]}x{want[1]} px")  # fmt: skip
         return self._pipeline.process(image)
 
     def wants_frame(self, t_s: float) -> bool:
