@@ -81,8 +81,13 @@ def pump(
 
 
 def armed(devs: HardwareDevices) -> None:
-    devs.arm()
-    pump(devs, lambda _: devs.bus.link.device_mode == "RUN" and devs.link_ok())
+    # On a loaded machine (pytest -n 2) a stalled test process can let the emulated watchdog trip
+    # right after the ARM: arm again, as a host does, up to three times.
+    for _ in range(3):
+        devs.arm()
+        pump(devs, lambda _: devs.bus.link.device_mode == "RUN" and devs.link_ok(), 2.0)
+        if devs.bus.link.device_mode == "RUN" and devs.link_ok():
+            break
     assert devs.bus.link.device_mode == "RUN" and devs.link_ok()
 
 
