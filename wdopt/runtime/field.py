@@ -227,7 +227,7 @@ def crop_rows(
     band = (row_y[-1] - row_spacing_m / 2, row_y[0] + row_spacing_m / 2)
     area = (x_end - start_m) * (band[1] - band[0])
     n_weeds = int(rng.poisson(weeds_per_m2 * area)) if area > 0 else 0
-    weeds = _scatter(
+    weeds = scatter_weeds(
         rng,
         n_weeds,
         (start_m, x_end),
@@ -297,7 +297,7 @@ def tray(
                 float(rng.uniform(0, 2 * math.pi)),
             )
         )
-    found = _scatter(
+    found = scatter_weeds(
         rng,
         weeds,
         (start_m, start_m + length_m),
@@ -311,7 +311,7 @@ def tray(
     return FieldLayout(tuple(sorted(placed + found, key=lambda p: p.x_m)))
 
 
-def _scatter(
+def scatter_weeds(
     rng: np.random.Generator,
     n: int,
     x_range: tuple[float, float],

@@ -26,7 +26,7 @@ Machine:
 
 - ``speed_m_per_s``: mean forward speed (None: the rig's); ``speed_jitter_rel``: 1-sigma relative
   deviation of the true speed, a sum of random sinusoids of periods around ``speed_jitter_period_s``
-  (a driver or a cruise control holding the speed); 1 % white jitter of the encoder samples is on top.
+  (a driver or a cruise control holding the speed); the encoder's 1 % white jitter is on top.
 - ``height_vibration_m``, ``tilt_vibration_rad``: 1-sigma bounce and pitch of the camera mount,
   drawn per frame (the frame's camera is perturbed, the controller's model is not).
 - ``odometry_scale_rel``: 1-sigma wheel-slip scale error of the odometry, drawn per trial.

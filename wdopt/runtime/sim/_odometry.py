@@ -46,6 +46,8 @@ class SimOdometry:
         jitter_rel: relative 1-sigma jitter of each speed sample (>= 0).
         tick_m: encoder resolution, metres (> 0).
         sample_s: integration step of the speed profile, seconds (> 0).
+        scale_rel: the encoder's scale error (wheel slip, tyre radius): it reads ``1 + scale_rel``
+            times the true distance and speed (> -1; 0: exact).
 
     Attributes:
         reads: number of readings taken.
@@ -60,12 +62,14 @@ class SimOdometry:
         jitter_rel: float = 0.0,
         tick_m: float = 5e-4,
         sample_s: float = 1e-3,
+        scale_rel: float = 0.0,
     ) -> None:
         self.clock = clock
         self.speed_profile = speed_profile
         self.jitter_rel = check_number("SimOdometry", "jitter_rel", jitter_rel, "", ge=0.0)
         self.tick_m = check_number("SimOdometry", "tick_m", tick_m, "m", gt=0.0)
         self.sample_s = check_number("SimOdometry", "sample_s", sample_s, "s", gt=0.0)
+        self.scale = 1.0 + check_number("SimOdometry", "scale_rel", scale_rel, "", gt=-1.0)
         self._rng = np.random.default_rng(seed)
         self._t0 = clock.now_s()
         self._k = 0  # samples integrated: self._d is the distance at grid time t0 + k * sample_s
@@ -109,11 +113,11 @@ class SimOdometry:
         now = self.clock.now_s()
         self.reads += 1
         self._start_faults(now)
-        d, v = self._distance_at(now), self._v
+        d, v = self.scale * self._distance_at(now), self.scale * self._v
         fault = next((f for f in self._faults if f.from_s <= now < f.until_s), None)
         if fault is not None:
-            d0 = fault.true_at_start_m
-            assert d0 is not None
+            assert fault.true_at_start_m is not None
+            d0 = self.scale * fault.true_at_start_m
             if fault.kind == "stall":
                 d, v = d0, 0.0
             elif fault.kind == "jump":

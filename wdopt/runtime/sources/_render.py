@@ -53,10 +53,18 @@ class FieldRenderer:
         self.camera = cam
         self.texture = float(texture)
         self.noise = float(noise)
-        g = np.asarray(pixel_ground_grid(cam), dtype=np.float64)
+        rng = np.random.default_rng(texture_seed)  # as synthetic.ground_texture
+        self._table = rng.uniform(-1.0, 1.0, size=(_TABLE, _TABLE)).astype(np.float32).ravel()
+        self.set_ground(np.asarray(pixel_ground_grid(cam), dtype=np.float64))
+        self.footprint_m = footprint_m(cam)
+
+    def set_ground(self, g: np.ndarray) -> None:
+        """Render from now on with the pixel ground grid ``g`` (H, W, 2), machine frame (NaN above
+        the horizon): the camera's own at construction; a perturbed camera's for a frame taken
+        while the mount bounces (the simulated camera's vibration). ``footprint_m`` stays the
+        nominal camera's."""
         self.ground_m = g  # (H, W, 2) machine frame; NaN above the horizon
         self.shape = g.shape[:2]
-        self.footprint_m = footprint_m(cam)
         h, w = self.shape
         nb_r, nb_c = -(-h // BLOCK_PX), -(-w // BLOCK_PX)
         pad = np.full((nb_r * BLOCK_PX, nb_c * BLOCK_PX, 2), np.nan)
@@ -67,8 +75,6 @@ class FieldRenderer:
         # Blocks wholly above the horizon never match (inf > anything fails).
         self._lo = np.where(np.isnan(lo), np.inf, lo)  # (nb_r, nb_c, 2)
         self._hi = np.where(np.isnan(hi), -np.inf, hi)
-        rng = np.random.default_rng(texture_seed)  # as synthetic.ground_texture
-        self._table = rng.uniform(-1.0, 1.0, size=(_TABLE, _TABLE)).astype(np.float32).ravel()
         # Pixels above the horizon (no ground) take the texture under the machine origin.
         self._ground_cells = np.nan_to_num(g, nan=0.0) / _CELL_M
 

@@ -9,6 +9,14 @@ capture's distance (time trigger) or time (distance trigger) is interpolated bet
 (exact at constant speed). Pass the machine's true distance (e.g.
 ``SimOdometry.true_distance_m()``), not a faulty odometry reading: the camera sees the field.
 
+Vibration (``height_vibration_m``, ``tilt_vibration_rad``): each capture is rendered from a camera
+bounced by a height and a pitch offset drawn for that frame (Gaussian, cut at 3 sigma, seeded by
+the camera seed and the frame index), as a tractor's frame bounces on tilled soil; the consumer's
+camera model stays the nominal one, so the offsets become position errors downstream. The
+perturbed pixel ground grid is the nominal one plus the offsets times its derivatives in height
+and tilt (central differences at construction, 1 mm and 1 mrad): first order, which at 10 mm and
+1 deg is within 0.05 px of the exact grid (tested), at a tenth of an exact per-frame recompute.
+
 Faults (``fail``), by capture time from ``from_s`` until ``until_s``: ``missing`` (image None,
 fault "missing"), ``corrupt`` (a torn frame: the top half only, a float image or a flat buffer of
 random bytes, cycling unless ``variant`` is given; fault "": the consumer must detect it),
@@ -52,6 +60,7 @@ class Capture:
         fault: "" or the injected fault kind.
         rendered: whether a new image was rendered for it.
         plant_ids: indices into ``layout.plants`` of the plants drawn in the frame.
+        height_offset_m, tilt_offset_rad: the camera's bounce and pitch when it took the frame.
     """
 
     index: int
@@ -61,6 +70,8 @@ class Capture:
     fault: str = ""
     rendered: bool = True
     plant_ids: tuple[int, ...] = ()
+    height_offset_m: float = 0.0
+    tilt_offset_rad: float = 0.0
 
 
 @dataclass
@@ -87,6 +98,8 @@ class SimCamera:
             the distance, to make the rows drift across the view; None: 0.
         scale: render at this fraction of the camera's size (``scaled_camera``), for fast tests.
         history_s: how far back the read history reaches (the longest ``late`` fault).
+        height_vibration_m, tilt_vibration_rad: 1-sigma bounce and pitch of the mount per frame
+            (module docstring), >= 0.
 
     Attributes:
         captures: every frame returned, in order (:class:`Capture`).
@@ -106,6 +119,8 @@ class SimCamera:
         lateral_offset_m: Callable[[float], float] | None = None,
         scale: float = 1.0,
         history_s: float = 2.0,
+        height_vibration_m: float = 0.0,
+        tilt_vibration_rad: float = 0.0,
     ) -> None:
         if (period_s is None) == (every_m is None):
             raise ValueError(
@@ -120,6 +135,12 @@ class SimCamera:
         ):
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ValueError(f"SimCamera: {name} must be finite and > 0 {unit}, got {v}")
+        vib = (float(height_vibration_m), float(tilt_vibration_rad))
+        if not all(math.isfinite(v) and v >= 0 for v in vib):
+            raise ValueError(
+                f"SimCamera: height_vibration_m and tilt_vibration_rad must be >= 0, got "
+                f"{height_vibration_m} m, {tilt_vibration_rad} rad"
+            )
         if texture < 0 or noise < 0:
             raise ValueError(f"SimCamera: texture and noise must be >= 0, got {texture}, {noise}")
         w = round(camera.image_width_px * scale)
@@ -137,6 +158,13 @@ class SimCamera:
         self._renderer = FieldRenderer(
             self.camera, texture=texture, texture_seed=self.seed, noise=noise
         )
+        self.vibration = vib
+        self._ground_derivs = _ground_derivatives(self.camera) if any(vib) else None
+        self._view_margin_m = 0.0  # how far a bounced view reaches beyond the nominal one
+        if self._ground_derivs is not None:
+            _, g_h, g_t = self._ground_derivs
+            reach = 3.0 * (np.abs(g_h) * vib[0] + np.abs(g_t) * vib[1])
+            self._view_margin_m = float(np.nanmax(reach))
         p = layout.plants
         self._order = np.argsort([q.x_m for q in p], kind="stable")
         self._xs = np.array([p[i].x_m for i in self._order])
@@ -244,9 +272,12 @@ class SimCamera:
     # -- truth for tests ---------------------------------------------------------------------
     def plants_in_machine_frame(self, distance_m: float) -> list[tuple[int, GroundPlant]]:
         """Return (layout index, plant in the machine frame) of the plants the frame at
-        ``distance_m`` can show (centre within a radius of the view's bounding box)."""
+        ``distance_m`` can show (centre within a radius of the view's bounding box, widened by
+        the farthest a 3-sigma bounce moves it)."""
         lateral = float(self.lateral_offset_m(distance_m))
         x0, x1, y0, y1 = self._renderer.footprint_m
+        m = self._view_margin_m
+        x0, x1, y0, y1 = x0 - m, x1 + m, y0 - m, y1 + m
         lo = np.searchsorted(self._xs, distance_m + x0 - self._r_max, side="left")
         hi = np.searchsorted(self._xs, distance_m + x1 + self._r_max, side="right")
         out = []
@@ -272,7 +303,9 @@ class SimCamera:
         return out
 
     def render_at(self, distance_m: float, *, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """Render the view at ``distance_m`` (no trigger, no fault): image and labels."""
+        """Render the view at ``distance_m`` (no trigger, no fault, no bounce): image, labels."""
+        if self._ground_derivs is not None:
+            self._renderer.set_ground(self._ground_derivs[0])
         img, labels, _ = self._render(distance_m, seed)
         return img, labels
 
@@ -302,12 +335,23 @@ class SimCamera:
             assert fault is not None
             c_t = max(c_t - fault.late_s, self._reads[0][0])
             c_d = self._distance_at(c_t)
+        bounce = self._bounce(k)
         img, _, ids = self._render(c_d, self.seed * 1_000_003 + k)
         if kind == "corrupt":
             assert fault is not None
             img = self._corrupt(img, fault.variant or CORRUPT_VARIANTS[k % 3], k)
-        self._record(k, c_t, c_d, kind, True, ids)
+        self._record(k, c_t, c_d, kind, True, ids, bounce)
         return Frame(img, c_t, k, c_d, name=name)
+
+    def _bounce(self, k: int) -> tuple[float, float]:
+        """Draw frame k's (height, tilt) offsets and set the renderer's ground grid for them."""
+        if self._ground_derivs is None:
+            return 0.0, 0.0
+        z = np.clip(np.random.default_rng([self.seed, k, 17]).standard_normal(2), -3.0, 3.0)
+        dh, dt = float(z[0] * self.vibration[0]), float(z[1] * self.vibration[1])
+        g0, g_h, g_t = self._ground_derivs
+        self._renderer.set_ground(g0 + dh * g_h + dt * g_t)
+        return dh, dt
 
     def _corrupt(self, img: np.ndarray, variant: str, k: int) -> np.ndarray:
         if variant == "shape":
@@ -318,10 +362,17 @@ class SimCamera:
         return rng.integers(0, 256, img.size, dtype=np.uint8)  # an undecoded buffer
 
     def _record(
-        self, k: int, t: float, d: float, kind: str, rendered: bool, ids: tuple[int, ...]
+        self,
+        k: int,
+        t: float,
+        d: float,
+        kind: str,
+        rendered: bool,
+        ids: tuple[int, ...],
+        bounce: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         lateral = float(self.lateral_offset_m(d))
-        self.captures.append(Capture(k, t, d, lateral, kind, rendered, ids))
+        self.captures.append(Capture(k, t, d, lateral, kind, rendered, ids, *bounce))
 
     def _remember(self, t: float, d: float) -> None:
         self._reads.append((t, d))
@@ -341,3 +392,21 @@ class SimCamera:
             if min(da, db) <= d <= max(da, db):
                 return tb if db == da else ta + (tb - ta) * (d - da) / (db - da)
         return reads[-1][0]
+
+
+def _ground_derivatives(cam: cm.PinholeCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pixel ground grid of ``cam`` and its derivatives in mount height and tilt (central
+    differences over 1 mm and 1 mrad), (H, W, 2) each."""
+    import equinox as eqx
+
+    from wdopt.vision.frame import pixel_ground_grid
+
+    def grid(dh: float, dt: float) -> np.ndarray:
+        c = eqx.tree_at(lambda c: (c.mount_height_m, c.tilt_rad), cam,
+                        (cam.mount_height_m + dh, cam.tilt_rad + dt))  # fmt: skip
+        return np.asarray(pixel_ground_grid(c), dtype=np.float64)
+
+    h, a = 1e-3, 1e-3
+    g_h = (grid(h, 0.0) - grid(-h, 0.0)) / (2 * h)
+    g_t = (grid(0.0, a) - grid(0.0, -a)) / (2 * a)
+    return grid(0.0, 0.0), g_h, g_t
