@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import demo, detect, optimise, plan, rig, run
+from . import demo, detect, optimise, plan, rig, run, trial
 
 _EPILOG = (
     "Compiled JAX programs are cached in $WDOPT_CACHE_DIR/jax (default "
@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_optimise(sub)
     _add_demo(sub)
     _add_run(sub)
+    _add_trial(sub)
     return parser
 
 
@@ -201,3 +202,23 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     )
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=run.replay)
+
+
+def _add_trial(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("trial", help="simulated field trials of a rig: the papers' outcomes")
+    p.add_argument("--rig", required=True, help="rig TOML file")
+    p.add_argument("--trials", type=positive_int, default=3, metavar="N",
+                   help="trials per speed (default 3)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="first seed; trial i uses S + i at every speed (default 0)")  # fmt: skip
+    p.add_argument("--speed", type=positive_float, nargs="+", metavar="V",
+                   help="forward speeds, m/s (default: the rig's travel speed)")  # fmt: skip
+    p.add_argument("--length", type=positive_float, metavar="M",
+                   help="row length of the test area, metres (default 10)")  # fmt: skip
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a trial option (wdopt.trial.TrialOptions field, SI), repeatable: "
+                   "weeds_per_m2=40, gap_rate=0.05, height_vibration_m=0.01 ...")  # fmt: skip
+    p.add_argument("--json", metavar="OUT", help="write the report as JSON here ('-': stdout)")
+    p.add_argument("--plots", metavar="DIR", help="write a figure of each speed's first trial")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=trial.run)

@@ -165,4 +165,3 @@ def _tray_field(rig: Rig, opts: TrialOptions, seed: int) -> TrialField:
     xs = [p.x_m for p in layout.plants]
     r0 = float(f.stem_radius_m) if f.stem_radius_m is not None else math.nan
     return TrialField(layout, tuple(r0 for _ in layout.crops), (), (min(xs), max(xs)))
-

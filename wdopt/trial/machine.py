@@ -46,7 +46,7 @@ def trial_speed_m_per_s(rig: Rig, opts: TrialOptions) -> float:
 
 
 def speed_profile(mean_m_per_s: float, opts: TrialOptions,
-                  seed: int) -> Callable[[float], float]:  # fmt: skip
+                  seed: int) -> Callable[[Any], Any]:  # fmt: skip
     """The true forward speed against time (module docstring), m/s."""
     rng = np.random.default_rng([int(seed), 23])
     phases = rng.uniform(0.0, 2 * math.pi, len(PERIODS_REL))
@@ -54,10 +54,11 @@ def speed_profile(mean_m_per_s: float, opts: TrialOptions,
     amp = opts.speed_jitter_rel * math.sqrt(2.0 / len(PERIODS_REL))  # std of the sum = jitter
     v = float(mean_m_per_s)
 
-    def speed(t_s: float) -> float:
-        s = sum(math.sin(w * t_s + ph) for w, ph in zip(omegas, phases, strict=True))
+    def speed(t_s: Any) -> Any:
+        s = sum(np.sin(w * np.asarray(t_s) + ph) for w, ph in zip(omegas, phases, strict=True))
         return v * (1.0 + amp * s)
 
+    speed.vectorised = True  # type: ignore[attr-defined]
     return speed
 
 

@@ -33,6 +33,13 @@ Machine:
 - ``latency_s``: the actuators' true latency (None: the rig's ``actuation_latency``, which the
   controller compensates; a different value is a latency the controller does not know).
 - ``frame_scale``: frames rendered at this fraction of the camera's size (the controller is told).
+
+Scoring:
+
+- ``tine_working_width_m``: the width of soil a tine uproots weeds in (a weed is removed when a
+  tine tip passes within half of it; None: the tine's own width, the rig's ``tine_width``). The
+  papers do not give it; a spring tine 30 mm deep throws soil well beyond its own width, so the
+  field trial study reports the weed control rate against it.
 """
 
 from __future__ import annotations
@@ -42,7 +49,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-NONE_OR_POSITIVE = ("spacing_m", "stem_radius_m", "speed_m_per_s", "weeds_per_m2", "latency_s")
+NONE_OR_POSITIVE = ("spacing_m", "stem_radius_m", "speed_m_per_s", "weeds_per_m2", "latency_s",
+                    "tine_working_width_m")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -67,6 +75,7 @@ class TrialOptions:
     odometry_scale_rel: float = 0.005
     latency_s: float | None = None
     frame_scale: float = 0.5
+    tine_working_width_m: float | None = None
 
     def __post_init__(self) -> None:
         def bad(name: str, need: str) -> ValueError:
@@ -88,7 +97,7 @@ class TrialOptions:
                 raise bad(f.name, "a finite number")
             object.__setattr__(self, f.name, float(v))
         for name in ("length_m", "speed_jitter_period_s", "spacing_m", "stem_radius_m",
-                     "speed_m_per_s"):  # fmt: skip
+                     "speed_m_per_s", "tine_working_width_m"):  # fmt: skip
             v = getattr(self, name)
             if v is not None and not v > 0.0:
                 raise bad(name, "> 0")

@@ -41,7 +41,8 @@ class SimOdometry:
 
     Args:
         clock: the injected clock; time 0 of the profile is the clock time at construction.
-        speed_profile: forward speed, m/s, as a function of the clock time, seconds.
+        speed_profile: forward speed, m/s, as a function of the clock time, seconds (one that
+            has a true ``vectorised`` attribute is called with arrays of times).
         seed: seed of the speed jitter.
         jitter_rel: relative 1-sigma jitter of each speed sample (>= 0).
         tick_m: encoder resolution, metres (> 0).
@@ -132,7 +133,10 @@ class SimOdometry:
 
     # -- integration on the fixed grid -------------------------------------------------------------
     def _sample(self, times: np.ndarray) -> np.ndarray:
-        v = np.array([float(self.speed_profile(float(t))) for t in times])
+        if getattr(self.speed_profile, "vectorised", False):  # takes and returns arrays
+            v = np.asarray(self.speed_profile(times), dtype=np.float64)  # type: ignore[arg-type]
+        else:
+            v = np.array([float(self.speed_profile(float(t))) for t in times], dtype=np.float64)
         if self.jitter_rel > 0.0:
             v = v * (1.0 + self.jitter_rel * self._rng.standard_normal(len(times)))
         return v

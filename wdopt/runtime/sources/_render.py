@@ -51,20 +51,28 @@ class FieldRenderer:
         self, cam: cm.PinholeCamera, *, texture: float, texture_seed: int, noise: float
     ) -> None:
         self.camera = cam
+        self._lo0 = self._hi0 = np.zeros((0, 0, 2))  # set by the first set_ground
         self.texture = float(texture)
         self.noise = float(noise)
         rng = np.random.default_rng(texture_seed)  # as synthetic.ground_texture
         self._table = rng.uniform(-1.0, 1.0, size=(_TABLE, _TABLE)).astype(np.float32).ravel()
+        # Pixels above the horizon (no ground) take the texture under the machine origin.
         self.set_ground(np.asarray(pixel_ground_grid(cam), dtype=np.float64))
         self.footprint_m = footprint_m(cam)
 
-    def set_ground(self, g: np.ndarray) -> None:
+    def set_ground(self, g: np.ndarray, *, widen_m: float | None = None) -> None:
         """Render from now on with the pixel ground grid ``g`` (H, W, 2), machine frame (NaN above
         the horizon): the camera's own at construction; a perturbed camera's for a frame taken
         while the mount bounces (the simulated camera's vibration). ``footprint_m`` stays the
-        nominal camera's."""
+        nominal camera's. ``widen_m``: keep the blocks' ground bounds computed at construction,
+        widened by this much (the most ``g`` departs from that grid), instead of recomputing
+        them (a per-frame bounce; the windows only need to contain the plants)."""
         self.ground_m = g  # (H, W, 2) machine frame; NaN above the horizon
         self.shape = g.shape[:2]
+        self._ground_cells = np.nan_to_num(g, nan=0.0) / _CELL_M
+        if widen_m is not None:
+            self._lo, self._hi = self._lo0 - widen_m, self._hi0 + widen_m
+            return
         h, w = self.shape
         nb_r, nb_c = -(-h // BLOCK_PX), -(-w // BLOCK_PX)
         pad = np.full((nb_r * BLOCK_PX, nb_c * BLOCK_PX, 2), np.nan)
@@ -75,8 +83,7 @@ class FieldRenderer:
         # Blocks wholly above the horizon never match (inf > anything fails).
         self._lo = np.where(np.isnan(lo), np.inf, lo)  # (nb_r, nb_c, 2)
         self._hi = np.where(np.isnan(hi), -np.inf, hi)
-        # Pixels above the horizon (no ground) take the texture under the machine origin.
-        self._ground_cells = np.nan_to_num(g, nan=0.0) / _CELL_M
+        self._lo0, self._hi0 = self._lo, self._hi
 
     def soil_texture(self, origin_xy_m: tuple[float, float]) -> np.ndarray:
         """The texture in [-1, 1] (H, W) under each pixel; synthetic.ground_texture, world frame."""

@@ -350,7 +350,7 @@ class SimCamera:
         z = np.clip(np.random.default_rng([self.seed, k, 17]).standard_normal(2), -3.0, 3.0)
         dh, dt = float(z[0] * self.vibration[0]), float(z[1] * self.vibration[1])
         g0, g_h, g_t = self._ground_derivs
-        self._renderer.set_ground(g0 + dh * g_h + dt * g_t)
+        self._renderer.set_ground(g0 + dh * g_h + dt * g_t, widen_m=self._view_margin_m)
         return dh, dt
 
     def _corrupt(self, img: np.ndarray, variant: str, k: int) -> np.ndarray:
