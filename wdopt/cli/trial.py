@@ -45,9 +45,10 @@ def _bar(done: int, total: int, run: Any, t0: float) -> str:
 
 
 def _fmt(name: str, stat: dict[str, Any]) -> str:
-    m, sd, (lo, hi) = stat["mean"], stat["sd"], stat["ci95"]
-    if math.isnan(m):
+    m, sd = stat["mean"], stat["sd"]
+    if m is None:
         return f"  {name:28s} --"
+    lo, hi = stat["ci95"] or (math.nan, math.nan)
     if name.endswith("_rate"):
         ci = "" if math.isnan(lo) else f"  (95 % CI {100 * lo:.1f}-{100 * hi:.1f})"
         return f"  {name:28s} {100 * m:6.2f} % +- {100 * sd:.2f}{ci}"
@@ -102,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         print_json(report)
         return 0
     if args.json is not None:
-        Path(args.json).write_text(json.dumps(report, indent=2, allow_nan=True) + "\n")
+        Path(args.json).write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     print(f"{rig.source}: {runs[0].kind} trials, {args.trials} per speed, seeds {args.seed}-"
           f"{args.seed + args.trials - 1}")  # fmt: skip
     for row in table:

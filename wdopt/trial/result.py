@@ -4,7 +4,8 @@ A :class:`TrialRun` is one trial's outcome: the paper's quantities (fractions in
 lengths and times), the counts they came from, how long the trial took, and optionally its trace
 (what a figure of the trial draws). :func:`summarise` gives per speed the mean, standard
 deviation and a 95 % confidence interval of the mean (Student t over the trials; for a rate, the
-pooled counts' Wilson interval too), what ``wdopt trial`` prints and the study tabulates.
+pooled counts' Wilson interval too), what ``wdopt trial`` prints and the study tabulates. An
+undefined value (a rate without a denominator, an interval of one trial) is None (JSON null).
 """
 
 from __future__ import annotations
@@ -79,6 +80,7 @@ class TrialRun:
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d.pop("trace")
+        d["outcome"] = {k: (v if math.isfinite(v) else None) for k, v in self.outcome.items()}
         d["real_time_factor"] = self.real_time_factor
         return d
 
@@ -122,13 +124,16 @@ def summarise(runs: Sequence[TrialRun]) -> list[dict[str, Any]]:
         for name in names:
             x = np.array([r.outcome.get(name, math.nan) for r in group], dtype=float)
             x = x[np.isfinite(x)]
-            if len(x) == 0:
-                row["outcome"][name] = {"mean": math.nan, "sd": math.nan, "ci95": [math.nan] * 2}
+            if len(x) == 0:  # undefined in every trial (no weeds): JSON null, not NaN
+                row["outcome"][name] = {"mean": None, "sd": None, "ci95": None, "n": 0}
                 continue
             m = float(x.mean())
             sd = float(x.std(ddof=1)) if len(x) > 1 else 0.0
-            half = t95(len(x) - 1) * sd / math.sqrt(len(x)) if len(x) > 1 else math.nan
-            row["outcome"][name] = {"mean": m, "sd": sd, "ci95": [m - half, m + half], "n": len(x)}
+            ci = None
+            if len(x) > 1:
+                half = t95(len(x) - 1) * sd / math.sqrt(len(x))
+                ci = [m - half, m + half]
+            row["outcome"][name] = {"mean": m, "sd": sd, "ci95": ci, "n": len(x)}
         counts: dict[str, int] = {}
         for r in group:
             for k, c in r.counts.items():

@@ -14,8 +14,9 @@ bounced by a height and a pitch offset drawn for that frame (Gaussian, cut at 3 
 the camera seed and the frame index), as a tractor's frame bounces on tilled soil; the consumer's
 camera model stays the nominal one, so the offsets become position errors downstream. The
 perturbed pixel ground grid is the nominal one plus the offsets times its derivatives in height
-and tilt (central differences at construction, 1 mm and 1 mrad): first order, which at 10 mm and
-1 deg is within 0.05 px of the exact grid (tested), at a tenth of an exact per-frame recompute.
+and tilt (central differences at construction, 1 mm and 1 mrad): first order, which at 5 mm and
+0.3 deg is within 0.025 px of the exact grid and at 10 mm and 1 deg within 0.2 px (the three rigs'
+cameras, tested), at a fraction of an exact per-frame recompute.
 
 Faults (``fail``), by capture time from ``from_s`` until ``until_s``: ``missing`` (image None,
 fault "missing"), ``corrupt`` (a torn frame: the top half only, a float image or a flat buffer of
