@@ -121,3 +121,13 @@ def test_unknown_actuation_latency_cuts_crops(rig, base):
     assert base.counts["crops_cut"] == 0
     assert late.counts["crops_cut"] >= 2, late.counts
     assert late.counts["crops_recognised"] == base.counts["crops_recognised"]  # vision unchanged
+
+
+@pytest.mark.slow
+def test_weeds_as_large_as_crops_are_recognised_as_crops(rig, base):
+    """Li's misrecognitions: large weeds in the row are taken for crops (Table 2's first column)."""
+    big = OPTS.replace(weeds_per_m2=40.0, weed_radius_m=(0.03, 0.045), in_row_weed_fraction=0.9)
+    run = _run(rig, big)
+    assert base.counts["false_crops"] == 0
+    assert run.counts["false_crops"] >= 2, run.counts
+    assert run.outcome["correct_recognition_rate"] < base.outcome["correct_recognition_rate"]

@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from wdopt._numeric import scalar
+from wdopt.models import CutoutDisc
 from wdopt.runtime.clock import VirtualClock
 from wdopt.runtime.session import open_session
 from wdopt.trial import _blades_truth as truth
@@ -92,7 +93,7 @@ def run_blades_trial(
     """
     if not (math.isfinite(steer_m) and steer_m >= 0.0):
         raise ValueError(f"run_blades_trial: steer_m must be finite and >= 0 m, got {steer_m}")
-    if rig.blade is None or not hasattr(rig.blade, "cutout_rad"):
+    if not isinstance(rig.blade, CutoutDisc):
         raise ValueError(f"{rig.source}: run_blades_trial needs a [blade] of cut-out discs")
     wall0 = timer()
     clock = VirtualClock()

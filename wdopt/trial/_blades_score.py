@@ -177,7 +177,6 @@ def _tool_path(rig: Any, hw: Any, track: truth.Track, row_y: tuple[float, ...]) 
     t, d, y = track.t_s[::PATH_EVERY], track.distance_m[::PATH_EVERY], track.lateral_m[::PATH_EVERY]
     h = np.zeros(len(t))
     if hw.hitch is not None:
-        h = np.array(truth.replayed(hw.hitch, truth.twin_hitch(hw.hitch), t,
-                                    lambda q: q.position_m()))  # fmt: skip
+        h = np.array(truth.replayed(hw.hitch, truth.twin_hitch(hw.hitch), t, truth.hitch_position))
     lat = scalar(rig.blade.axis_lateral_m)
     return np.concatenate([np.stack([d, y + h + r + lat], axis=1) for r in row_y])

@@ -38,8 +38,8 @@ def transit_m(radius_m: float) -> np.ndarray:
 
 
 def replayed(device: Any, make: Callable[[VirtualClock], Any], times_s: np.ndarray,
-             read: Callable[[Any], Any]) -> list[Any]:  # fmt: skip
-    """``read(twin)`` at each of ``times_s``, the twin replaying ``device``'s acknowledged
+             read: Callable[[Any, int], Any]) -> list[Any]:  # fmt: skip
+    """``read(twin, i)`` at each ``times_s[i]``, the twin replaying ``device``'s acknowledged
     commands at their times (module docstring)."""
     clock = VirtualClock(0.0)
     twin = make(clock)
@@ -52,7 +52,7 @@ def replayed(device: Any, make: Callable[[VirtualClock], Any], times_s: np.ndarr
         if kind == 0:
             getattr(twin, cmds[i].command)(*cmds[i].args)
         else:
-            out[i] = read(twin)
+            out[i] = read(twin, i)
     return out
 
 
@@ -69,8 +69,8 @@ def twin_hitch(hitch: SimHitch) -> Callable[[VirtualClock], SimHitch]:
                               latency_s=hitch.latency_s)  # fmt: skip
 
 
-def _disc_states(q: SimDiscs) -> list[tuple[float, bool]]:
-    return [(q.phase_rad(j), q.is_lifted(j)) for j in range(q.units)]
+def hitch_position(q: SimHitch, _: int) -> float:
+    return q.position_m()
 
 
 @dataclass(frozen=True)
@@ -121,12 +121,13 @@ def passes(rig: Any, hw: Any, track: Track, xy_m: np.ndarray, disc: np.ndarray,
         return Passes(z, z.astype(bool), z, z, np.zeros(0))
     dist = xy_m[:, :1] + tm[None, :]  # the axis's world x at each sample
     times = track.time_at(dist.ravel())
-    state = replayed(hw.discs, twin_discs(hw.discs), times, _disc_states)
-    idx = np.repeat(disc, m)
-    psi = np.array([state[k][idx[k]][0] for k in range(n * m)]).reshape(n, m)
-    lifted = np.array([state[k][idx[k]][1] for k in range(n * m)]).reshape(n, m)
+    idx = np.repeat(disc, m).tolist()
+    state = replayed(hw.discs, twin_discs(hw.discs), times,
+                     lambda q, i: (q.phase_rad(idx[i]), q.is_lifted(idx[i])))  # fmt: skip
+    psi = np.array([a for a, _ in state]).reshape(n, m)
+    lifted = np.array([b for _, b in state]).reshape(n, m)
     if hw.hitch is not None:
-        h = np.array(replayed(hw.hitch, twin_hitch(hw.hitch), times, lambda q: q.position_m()))
+        h = np.array(replayed(hw.hitch, twin_hitch(hw.hitch), times, hitch_position))
         h = h.reshape(n, m)
     else:
         h = np.zeros((n, m))
