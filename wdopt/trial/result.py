@@ -88,6 +88,7 @@ class TrialRun:
 # rate name -> (numerator count, denominator count): pooled over trials for the Wilson interval.
 RATES = {
     "weed_control_rate": ("weeds_removed", "weeds"),
+    "weeds_removed_rate": ("weeds_removed", "weeds"),
     "seedling_damage_rate": ("crops_damaged", "crops"),
     "recognition_rate": ("crops_recognised", "crops"),
     "correct_recognition_rate": ("correct_recognitions", "crops"),
@@ -141,7 +142,7 @@ def summarise(runs: Sequence[TrialRun]) -> list[dict[str, Any]]:
         row["counts"] = counts
         row["pooled"] = {}
         for name, (num, den) in RATES.items():
-            if num in counts and den in counts and counts[den] > 0:
+            if name in names and num in counts and den in counts and counts[den] > 0:
                 lo, hi = wilson_95(counts[num], counts[den])
                 row["pooled"][name] = {"rate": counts[num] / counts[den], "wilson95": [lo, hi]}
         row["real_time_factor_median"] = float(np.median([r.real_time_factor for r in group]))
