@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from functools import partial
 from typing import TYPE_CHECKING, Any
 
@@ -115,6 +116,8 @@ class LaserController(ControllerBase):
         max_interrupts: interrupted dwells of one weed before it is abandoned.
         finish_when_clear: finish when a frame shows no untreated weed at or ahead of the
             coverage area (else run until stopped from outside).
+        frame_scale: frames are this fraction of the rig camera's size (the pipeline then works
+            on a scaled camera model; simulated trials render at half size).
 
     Attributes:
         book: weeds treated, missed, unreachable and abandoned (world frame).
@@ -145,6 +148,7 @@ class LaserController(ControllerBase):
         settle_timeout_s: float = 1.0,
         max_interrupts: int = 2,
         finish_when_clear: bool = True,
+        frame_scale: float = 1.0,
     ) -> None:
         if not rig.gimbals or rig.laser is None or rig.platform is None:
             raise ValueError(f"{rig.source}: the laser controller needs [[gimbal]] sections, a "
@@ -179,6 +183,9 @@ class LaserController(ControllerBase):
         self.settle_timeout_s = _positive("settle_timeout_s", settle_timeout_s, "s")
         self.max_interrupts = int(max_interrupts)
         self.finish_when_clear = bool(finish_when_clear)
+        self.frame_scale = float(frame_scale)
+        if not (math.isfinite(self.frame_scale) and 0.0 < self.frame_scale <= 1.0):
+            raise ValueError(f"laser controller: frame_scale must be in (0, 1], got {frame_scale}")
         self.book = WeedBook(_positive("match_radius_m", match_radius_m, "m"))
         self._x_lo = min(scalar(g.reach_x_min_m) for g in rig.gimbals)
         self._x_hi = max(scalar(g.reach_x_max_m) for g in rig.gimbals)
@@ -235,7 +242,7 @@ class LaserController(ControllerBase):
                 method=self.method, settings=Settings(objective=self.objective),  # type: ignore[arg-type]
             )  # fmt: skip
         if self._pipeline is None and self.rig.camera is not None:
-            self._pipeline = build_pipeline(self.rig)
+            self._pipeline = build_pipeline(self._frame_rig())
         for i, laser in enumerate(self.devices.lasers):
             if hasattr(laser, "interlock"):
                 laser.interlock = partial(self.verdict, i)
@@ -245,6 +252,21 @@ class LaserController(ControllerBase):
         for tool in self.tools:
             if not self.make_safe(tool).acknowledged:
                 self.fault(tool, "actuator", "safe state at start not acknowledged")
+
+    def _frame_rig(self) -> Rig:
+        """The rig with the camera model of the frames (scaled by ``frame_scale``)."""
+        cam = self.rig.camera
+        if self.frame_scale == 1.0 or cam is None:
+            return self.rig
+        import equinox as eqx
+
+        from wdopt.vision.frame import scaled_camera
+
+        w = round(cam.image_width_px * self.frame_scale)
+        h = round(cam.image_height_px * self.frame_scale)
+        with warnings.catch_warnings():  # intended: frames are this size
+            warnings.simplefilter("ignore")
+            return eqx.tree_at(lambda r: r.camera, self.rig, scaled_camera(cam, w, h))
 
     def detect(self, image: np.ndarray, *, distance_m: float) -> FrameResult:
         """Run the rig's vision pipeline on one frame (the run loop has checked it, its size
