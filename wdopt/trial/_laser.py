@@ -121,11 +121,15 @@ def run_laser_trial(
     x0 = start_offset_m(rig, field)
     clock = VirtualClock()
     hw = trial_devices(rig, opts, seed, clock)
-    if opts.speed_m_per_s is not None:  # the platform's steps at the trial's speed
-        hw.platform.speed = float(opts.speed_m_per_s)  # type: ignore[union-attr]
     cam = trial_camera(rig, field, opts, seed)
-    # The camera sees the field where the machine truly is: its true distance from the start.
-    source = AtTrueDistance(cam, lambda: x0 + hw.odometry.true_distance_m())
+    # The camera sees the field where the machine truly is: the platform's position (the sim
+    # odometry's own true distance integrates the platform's speed on a 1 ms grid, and lags it
+    # by up to a sample, 0.14 mm, per step).
+    platform = hw.platform
+    assert platform is not None
+    if opts.speed_m_per_s is not None:  # the platform's steps at the trial's speed
+        platform.speed = float(opts.speed_m_per_s)
+    source = AtTrueDistance(cam, lambda: x0 + platform.position_m())
     options = {"frame_scale": opts.frame_scale, **(session_options or {})}
     s = open_session(rig, source=source, devices=hw, clock=clock, seed=seed, timer=_never_late,
                      options=options, frame_shape=frame_shape(rig, opts))  # fmt: skip
@@ -155,7 +159,7 @@ def run_laser_trial(
         n_weeds = len(field.layout.weeds)
         span = max(p.x_m for p in field.layout.plants) - min(p.x_m for p in field.layout.plants)
         n_stops = math.ceil(span / float(c.step_m)) + 2
-        step_time = float(c.step_m) / float(hw.platform.speed)  # type: ignore[union-attr]
+        step_time = float(c.step_m) / float(platform.speed)
         s.runner.run(duration_s=time_limit_s(step_time, n_weeds, n_stops), until=until)
         probe()  # the beam after the last tick
     finally:
@@ -191,7 +195,7 @@ def run_laser_trial(
         outcome=outcome,
         counts=counts,
         sim_time_s=float(clock.now_s()),
-        distance_m=float(hw.odometry.true_distance_m()),
+        distance_m=float(platform.position_m()),
         wall_s=float(wall),
         frames=int(s.runner.stats.frames),
         faults=dict(s.events.faults),
