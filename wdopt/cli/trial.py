@@ -52,7 +52,8 @@ def _fmt(name: str, stat: dict[str, Any]) -> str:
     if name.endswith("_rate"):
         ci = "" if math.isnan(lo) else f"  (95 % CI {100 * lo:.1f}-{100 * hi:.1f})"
         return f"  {name:28s} {100 * m:6.2f} % +- {100 * sd:.2f}{ci}"
-    unit, k = ("mm", 1e3) if name.endswith("_m") else ("s", 1.0) if name.endswith("_s") else ("", 1)
+    units = (("_m_per_s", "m/s", 1.0), ("_m", "mm", 1e3), ("_s", "s", 1.0))
+    unit, k = next(((u, f) for suffix, u, f in units if name.endswith(suffix)), ("", 1.0))
     ci = "" if math.isnan(lo) else f"  (95 % CI {k * lo:.2f}-{k * hi:.2f})"
     return f"  {name:28s} {k * m:8.2f} {unit} +- {k * sd:.2f}{ci}"
 

@@ -65,7 +65,9 @@ def plot_trial(run: TrialRun, path: str | Path, *, strip_m: float = 2.5) -> Path
         ax.set_aspect("equal")
         ax.set_ylabel("y (m)")
     axes[-1, 0].set_xlabel("x along the travel (m)")
-    counts = ", ".join(f"{k} {v}" for k, v in run.counts.items())
+    import textwrap
+
+    counts = textwrap.fill(", ".join(f"{k} {v}" for k, v in run.counts.items()), 150)
     rates = ", ".join(f"{k} {100 * v:.1f} %" for k, v in run.outcome.items()
                       if k.endswith("_rate") and math.isfinite(v))  # fmt: skip
     axes[0, 0].set_title(f"{Path(run.rig).stem}, {run.speed_m_per_s:.2f} m/s, seed {run.seed}: "
