@@ -81,10 +81,20 @@ def li(trials: int, length_m: float, out: Path) -> dict[str, Any]:
 
 
 def xiong(trials: int, out: Path) -> dict[str, Any]:
+    """The tray with the rig's 214 mm step (paper) and with 200 mm (the gimbals' coverage).
+
+    No camera bounce: the robot takes its frames standing still on an indoor tray (stop-and-go).
+    """
     rig = rigs.load(RIGS / "xiong2017_laser.toml")
-    runs = run_trials(rig, TrialOptions(), trials=trials, keep_first=True)
-    plot_trial(runs[0], out / "xiong2017_trial.png")
-    return {"runs": [r.to_json() for r in runs], "summary": summarise(runs)}
+    opts = TrialOptions(height_vibration_m=0.0, tilt_vibration_rad=0.0)
+    res: dict[str, Any] = {}
+    for name, step in (("step 214 mm", None), ("step 200 mm", 0.2)):
+        kw = {} if step is None else {"session_options": {"step_m": step}}
+        runs = run_trials(rig, opts, trials=trials, keep_first=step is None, **kw)
+        if runs[0].trace is not None:
+            plot_trial(runs[0], out / "xiong2017_trial.png")
+        res[name] = {"runs": [r.to_json() for r in runs], "summary": summarise(runs)}
+    return res
 
 
 def zhang(trials: int, length_m: float, out: Path, widths: bool) -> dict[str, Any]:
@@ -123,17 +133,27 @@ def tables(results: dict[str, Any]) -> str:
             )
         lines.append("")
     if "xiong" in results:
-        row = results["xiong"]["summary"][0]
-        t, pe = _stat(row, "tray_time_s"), _stat(row, "pointing_error_mean_m")
-        tt = "--" if t.get("mean") is None else f"{t['mean']:.2f} +- {t['sd'] or 0.0:.2f} s"
-        pm = "--" if pe.get("mean") is None else f"{1e3 * pe['mean']:.2f} mm"
-        lines += ["## Xiong et al. 2017 (tray, 36 weeds)", "",
-                  "| quantity | paper | ours |", "|---|---|---|",
-                  f"| hit rate | 97 % | {_pct(_stat(row, 'hit_rate'))} |",
-                  f"| mean pointing error | 1.97 mm | {pm} |",
-                  f"| tray time | 41.31 s | {tt} |",
-                  f"| crops hit | (none reported) | {_pct(_stat(row, 'crop_hit_rate'))} |",
-                  ""]  # fmt: skip
+        cases = results["xiong"]
+        lines += ["## Xiong et al. 2017 (tray, 36 weeds, camera still at each stop)", "",
+                  "| quantity | paper | " + " | ".join(f"ours, {c}" for c in cases) + " |",
+                  "|---|---|" + "---|" * len(cases)]  # fmt: skip
+        rows = [r["summary"][0] for r in cases.values()]
+
+        def cell(row: dict[str, Any], name: str, k: float, unit: str) -> str:
+            s = _stat(row, name)
+            if s.get("mean") is None:
+                return "--"
+            return f"{k * s['mean']:.2f} +- {k * (s['sd'] or 0.0):.2f} {unit}"
+
+        for label, paper, name, k, unit in (
+            ("hit rate", "97 %", "hit_rate", 100.0, "%"),
+            ("mean pointing error", "1.97 mm", "pointing_error_mean_m", 1e3, "mm"),
+            ("tray time", "41.31 s", "tray_time_s", 1.0, "s"),
+            ("crops hit", "(none reported)", "crop_hit_rate", 100.0, "%"),
+        ):
+            lines.append(f"| {label} | {paper} | "
+                         + " | ".join(cell(r, name, k, unit) for r in rows) + " |")  # fmt: skip
+        lines.append("")
     if "zhang" in results:
         lines += ["## Zhang et al. 2025 Table 2 (16 m, tine working width = tine width)", "",
                   "| speed (m/s) | weed control, paper | ours | seedling damage, paper | ours |",

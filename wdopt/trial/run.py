@@ -81,6 +81,7 @@ def run_trials(
     speeds_m_per_s: Sequence[float] | None = None,
     keep_first: bool = False,
     progress: Callable[[int, int, TrialRun], None] | None = None,
+    **kwargs: Any,
 ) -> list[TrialRun]:
     """Run ``trials`` trials at each speed (module docstring), in speed-major order.
 
@@ -92,6 +93,7 @@ def run_trials(
         speeds_m_per_s: the speeds (None: the options' speed, else the rig's).
         keep_first: keep the trace of each speed's first trial.
         progress: called after each trial with (done, total, run).
+        kwargs: passed to every :func:`run_trial` (``session_options``...).
 
     Raises:
         ValueError: a bad count, seed or speed (the message names it).
@@ -109,7 +111,7 @@ def run_trials(
     for v in speeds:
         o = opts.replace(speed_m_per_s=v)
         for i in range(int(trials)):
-            run = run_trial(rig, o, int(seed) + i, keep=keep_first and i == 0)
+            run = run_trial(rig, o, int(seed) + i, keep=keep_first and i == 0, **kwargs)
             out.append(run)
             if progress is not None:
                 progress(len(out), total, run)
