@@ -22,6 +22,7 @@ SOIL_BGR = (60, 85, 110)
 CROP_BGR = (45, 150, 70)
 WEED_BGR = (50, 135, 85)
 BLOCK_PX = 16
+RASTERS = ("mask", "polygon")
 _TABLE = 1024  # texture table size of synthetic.ground_texture
 _CELL_M = 0.004  # and its cell
 
@@ -45,11 +46,26 @@ class FieldRenderer:
         texture: amplitude of the ground-fixed soil texture, grey levels (0: none).
         texture_seed: the texture's seed (one per field: consecutive frames see the same soil).
         noise: per-pixel Gaussian noise, grey levels.
+        raster: ``"mask"`` (every pixel centre tested against the plant's shape, the pixels of
+            ``synthetic.render``) or ``"polygon"`` (projected outlines filled by OpenCV,
+            :mod:`._raster`: several times faster on fields with hundreds of weeds in view; its
+            pixel noise comes from a fixed noise field, ``_noise_window``).
     """
 
     def __init__(
-        self, cam: cm.PinholeCamera, *, texture: float, texture_seed: int, noise: float
+        self,
+        cam: cm.PinholeCamera,
+        *,
+        texture: float,
+        texture_seed: int,
+        noise: float,
+        raster: str = "mask",
     ) -> None:
+        if raster not in RASTERS:
+            raise ValueError(f"FieldRenderer: raster must be one of {RASTERS}, got {raster!r}")
+        self.raster = raster
+        self._noise_bank: np.ndarray | None = None
+        self._texture_seed = int(texture_seed)
         self.camera = cam
         self._lo0 = self._hi0 = np.zeros((0, 0, 2))  # set by the first set_ground
         self.texture = float(texture)
@@ -84,6 +100,18 @@ class FieldRenderer:
         self._lo = np.where(np.isnan(lo), np.inf, lo)  # (nb_r, nb_c, 2)
         self._hi = np.where(np.isnan(hi), -np.inf, hi)
         self._lo0, self._hi0 = self._lo, self._hi
+
+    def _noise_window(self, seed: int) -> np.ndarray:
+        """The fast raster's pixel noise: a window at a seeded offset into a fixed field of
+        Gaussian noise twice the frame's size (drawn once), not a fresh draw per frame (2-3 ms
+        saved a frame); neighbouring frames take unrelated windows."""
+        h, w = self.shape
+        if self._noise_bank is None:
+            rng = np.random.default_rng([self._texture_seed, 31])
+            self._noise_bank = rng.standard_normal((2 * h, 2 * w, 3), dtype=np.float32)
+            self._noise_bank *= self.noise
+        r, c = np.random.default_rng(seed).integers(0, (h, w))
+        return self._noise_bank[r : r + h, c : c + w]
 
     def soil_texture(self, origin_xy_m: tuple[float, float]) -> np.ndarray:
         """The texture in [-1, 1] (H, W) under each pixel; synthetic.ground_texture, world frame."""
@@ -127,7 +155,12 @@ class FieldRenderer:
         return out
 
     def render(
-        self, plants: list[GroundPlant], *, origin_xy_m: tuple[float, float], seed: int
+        self,
+        plants: list[GroundPlant],
+        *,
+        origin_xy_m: tuple[float, float],
+        seed: int,
+        camera: cm.PinholeCamera | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Return a BGR uint8 frame and its labels (0 soil, i + 1 plant i), as synthetic.render.
 
@@ -135,15 +168,22 @@ class FieldRenderer:
             plants: in the machine frame.
             origin_xy_m: where the machine frame's origin lies in the world frame (the texture's).
             seed: the noise seed of this frame.
+            camera: the polygon raster's camera for this frame (a bounced one; None: the
+                renderer's); the mask raster uses the ground grid set by ``set_ground``.
         """
         h, w = self.shape
-        labels = np.zeros((h, w), dtype=np.int32)
-        for i, win in enumerate(self.windows(plants)):
-            if win is None:
-                continue
-            r0, r1, c0, c1 = win
-            hit = plant_masks(self.ground_m[r0:r1, c0:c1], [plants[i]]) > 0
-            labels[r0:r1, c0:c1][hit] = i + 1
+        if self.raster == "polygon":
+            from wdopt.runtime.sources._raster import polygon_labels
+
+            labels = polygon_labels(camera or self.camera, plants)
+        else:
+            labels = np.zeros((h, w), dtype=np.int32)
+            for i, win in enumerate(self.windows(plants)):
+                if win is None:
+                    continue
+                r0, r1, c0, c1 = win
+                hit = plant_masks(self.ground_m[r0:r1, c0:c1], [plants[i]]) > 0
+                labels[r0:r1, c0:c1][hit] = i + 1
         img = np.empty((h, w, 3), dtype=np.float32)
         img[:] = SOIL_BGR
         if self.texture:
@@ -154,7 +194,9 @@ class FieldRenderer:
                 [CROP_BGR if p.cls == "crop" else WEED_BGR for p in plants], dtype=np.float32
             )
             img[covered] = colours[labels[covered] - 1]
-        if self.noise:
+        if self.noise and self.raster == "polygon":
+            img += self._noise_window(seed)
+        elif self.noise:
             rng = np.random.default_rng(seed)
             noise = rng.standard_normal(img.shape, dtype=np.float32)
             noise *= self.noise

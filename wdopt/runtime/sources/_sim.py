@@ -101,6 +101,9 @@ class SimCamera:
         history_s: how far back the read history reaches (the longest ``late`` fault).
         height_vibration_m, tilt_vibration_rad: 1-sigma bounce and pitch of the mount per frame
             (module docstring), >= 0.
+        raster: how plants are drawn, ``"mask"`` (exact at pixel centres) or ``"polygon"``
+            (projected outlines, several times faster on weedy fields; the bounce is then exact
+            for the plants): :class:`~wdopt.runtime.sources._render.FieldRenderer`.
 
     Attributes:
         captures: every frame returned, in order (:class:`Capture`).
@@ -122,6 +125,7 @@ class SimCamera:
         history_s: float = 2.0,
         height_vibration_m: float = 0.0,
         tilt_vibration_rad: float = 0.0,
+        raster: str = "mask",
     ) -> None:
         if (period_s is None) == (every_m is None):
             raise ValueError(
@@ -157,8 +161,9 @@ class SimCamera:
         self.lateral_offset_m = lateral_offset_m or (lambda _d: 0.0)
         self.history_s = float(history_s)
         self._renderer = FieldRenderer(
-            self.camera, texture=texture, texture_seed=self.seed, noise=noise
+            self.camera, texture=texture, texture_seed=self.seed, noise=noise, raster=raster
         )
+        self._frame_camera: cm.PinholeCamera | None = None  # the bounced camera of this frame
         self.vibration = vib
         self._ground_derivs = _ground_derivatives(self.camera) if any(vib) else None
         self._view_margin_m = 0.0  # how far a bounced view reaches beyond the nominal one
@@ -307,6 +312,7 @@ class SimCamera:
         """Render the view at ``distance_m`` (no trigger, no fault, no bounce): image, labels."""
         if self._ground_derivs is not None:
             self._renderer.set_ground(self._ground_derivs[0])
+            self._frame_camera = None
         img, labels, _ = self._render(distance_m, seed)
         return img, labels
 
@@ -314,7 +320,8 @@ class SimCamera:
     def _render(self, d: float, seed: int) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
         near = self.plants_in_machine_frame(d)
         origin = (d, float(self.lateral_offset_m(d)))
-        img, labels = self._renderer.render([p for _, p in near], origin_xy_m=origin, seed=seed)
+        img, labels = self._renderer.render([p for _, p in near], origin_xy_m=origin, seed=seed,
+                                            camera=self._frame_camera)  # fmt: skip
         return img, labels, tuple(i for i, _ in near)
 
     def _capture(self, k: int, c_t: float, c_d: float) -> Frame:
@@ -352,6 +359,12 @@ class SimCamera:
         dh, dt = float(z[0] * self.vibration[0]), float(z[1] * self.vibration[1])
         g0, g_h, g_t = self._ground_derivs
         self._renderer.set_ground(g0 + dh * g_h + dt * g_t, widen_m=self._view_margin_m)
+        if self._renderer.raster == "polygon":
+            import equinox as eqx
+
+            c0 = self.camera
+            bounced = (c0.mount_height_m + dh, c0.tilt_rad + dt)
+            self._frame_camera = eqx.tree_at(lambda c: (c.mount_height_m, c.tilt_rad), c0, bounced)
         return dh, dt
 
     def _corrupt(self, img: np.ndarray, variant: str, k: int) -> np.ndarray:
