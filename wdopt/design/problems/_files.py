@@ -33,12 +33,25 @@ from pathlib import Path
 from typing import Any
 
 from wdopt.design.problem import Problem, ProblemError, Variable
-from wdopt.design.problems import camera_accuracy, gimbal_route, tine_sweep
+from wdopt.design.problems import (
+    camera_accuracy,
+    camera_cut,
+    gimbal_route,
+    tine_outcome,
+    tine_sweep,
+)
 from wdopt.design.problems._builder import Builder, is_number, replace_path, si_name
 from wdopt.rigs import Rig
 
 BUILDERS: dict[str, Builder] = {
-    b.name: b for b in (camera_accuracy.BUILDER, tine_sweep.BUILDER, gimbal_route.BUILDER)
+    b.name: b
+    for b in (
+        camera_accuracy.BUILDER,
+        tine_sweep.BUILDER,
+        gimbal_route.BUILDER,
+        tine_outcome.BUILDER,
+        camera_cut.BUILDER,
+    )
 }
 _KEYS = {"builder", "title", "variables", "params", "options", "discrete", "starts", "notes"}
 
