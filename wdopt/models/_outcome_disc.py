@@ -95,36 +95,54 @@ def cut_probability(
     return jnp.mean(jax.nn.sigmoid(c / softness_m))
 
 
-def clear_extents_m(p: DiscPass, *, reach_m: float = 0.3, iters: int = 40,
+def clear_extents_m(p: DiscPass, *, reach_m: float = 0.3, iters: int = 32,
                     samples: int = 512) -> Array:  # fmt: skip
     """Return how far the crop may be off along -x, +x, -y, +y with the stem still clear (4,), m.
 
-    Bisection on the pass clearance along each half axis from the nominal pass (clear there) out
-    to ``reach_m`` (returned where the stem is clear all the way). Not differentiated: the extents
-    are the pass's, fixed for a camera design.
+    Along each half axis from the nominal pass (clear there): the first of 60 steps out to
+    ``reach_m`` where the stem is cut, then bisection in that step (so a ray that crosses the cut
+    region and leaves it again, the axis passing beyond the stem, stops at the first crossing);
+    ``reach_m`` where the stem is clear all the way. Not differentiated: the extents are the
+    pass's, fixed for a camera design.
     """
+    return _extents(p, jnp.asarray(reach_m, float), iters, samples)
+
+
+@eqx.filter_jit
+def _extents(p: DiscPass, reach: Array, iters: int, samples: int) -> Array:
     dirs = jnp.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
 
-    def clear(e: Array) -> Array:
-        return pass_clearance_m(p, e[..., 0], e[..., 1], samples=samples)
+    def clear(dist: Array) -> Array:  # dist (4, ...) along each direction
+        e = dirs.reshape(4, *([1] * (dist.ndim - 1)), 2) * dist[..., None]
+        return pass_clearance_m(p, e[..., 0], e[..., 1], samples=samples) > 0.0
 
-    lo, hi = jnp.zeros(4), jnp.full(4, reach_m)
-    never = clear(dirs * reach_m) > 0.0
-    for _ in range(iters):
+    steps = jnp.linspace(0.0, 1.0, 61)[1:] * reach
+    ok = clear(jnp.broadcast_to(steps, (4, steps.size)))  # (4, 60)
+    never = jnp.all(ok, axis=1)
+    first = jnp.argmin(ok, axis=1)  # the first cut step
+    hi0 = steps[first]
+    lo0 = jnp.where(first > 0, steps[jnp.maximum(first - 1, 0)], 0.0)
+
+    def body(_: int, b: tuple[Array, Array]) -> tuple[Array, Array]:
+        lo, hi = b
         mid = 0.5 * (lo + hi)
-        ok = clear(dirs * mid[:, None]) > 0.0
-        lo, hi = jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
-    return jax.lax.stop_gradient(jnp.where(never, reach_m, 0.5 * (lo + hi)))
+        good = clear(mid)
+        return jnp.where(good, mid, lo), jnp.where(good, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, iters, body, (lo0, hi0))
+    return jax.lax.stop_gradient(jnp.where(never, reach, 0.5 * (lo + hi)))
 
 
 def log_miss_probability(extents_m: ArrayLike, sigma_x_m: ArrayLike, sigma_y_m: ArrayLike,
                          bias_x_m: ArrayLike = 0.0) -> Array:  # fmt: skip
     """Return ln(1 - P(correct cut)) for Gaussian errors and the clear box of ``extents_m``.
 
-    The clear set is taken as the box -e0 < e_x < e1, -e2 < e_y < e3 (:func:`clear_extents_m`;
-    for the Li rig's pass it is close to that near the axes, which is where the tail mass is), and
-    1 - P = P(e_x outside) + P(e_y outside) (the union bound: exact to first order, the double
-    miss dropped). In log form (log_ndtr), so it stays resolved where 1 - P is 1e-9: this is the
+    The clear set is taken as the box -e0 < e_x < e1, -e2 < e_y < e3 (:func:`clear_extents_m`)
+    and 1 - P = P(e_x outside) + P(e_y outside) (the union bound, the double miss dropped). Exact
+    for errors along one axis; optimistic where both axes matter, as diagonal errors cut sooner
+    than the box says (for the Li pass at sigma_x = sigma_y = 30 mm: 0.96 against the Monte
+    Carlo's 0.90). For the Li rig the along-row error dominates (sigma_x ~ 7 sigma_y). In log
+    form (log_ndtr), so it stays resolved where 1 - P is 1e-9: this is the
     objective to optimise when P is near 1 and a Monte Carlo estimate (:func:`cut_probability`)
     is flat.
     """

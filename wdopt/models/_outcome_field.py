@@ -106,14 +106,14 @@ def interval_m(stats: RowStats, spacing: Array, gap: Array) -> Array:
     Position k + 1 is empty with probability gap_rate; at most two empty positions in a row are
     modelled (their probability gap_rate^3 is dropped).
     """
-    if stats.spacing_law == "gaussian":
-        s = stats.spacing_m + stats.spacing_width_m * spacing
-    else:
-        s = stats.spacing_m + stats.spacing_width_m * (2.0 * spacing - 1.0)
+    mean, width = jnp.asarray(stats.spacing_m), jnp.asarray(stats.spacing_width_m)
+    z = spacing if stats.spacing_law == "gaussian" else 2.0 * spacing - 1.0
+    s = mean + width * z
     empty = jax.lax.stop_gradient((gap < stats.gap_rate).astype(s.dtype))
     return s[..., 0] + empty[..., 0] * (s[..., 1] + empty[..., 1] * s[..., 2])
 
 
 def uniform_between(lo: ArrayLike, hi: ArrayLike, u: Array) -> Array:
     """lo + (hi - lo) u: a uniform draw reparameterised."""
-    return jnp.asarray(lo) + (jnp.asarray(hi) - jnp.asarray(lo)) * u
+    lo_a, hi_a = jnp.asarray(lo), jnp.asarray(hi)
+    return jnp.asarray(lo_a + (hi_a - lo_a) * u)

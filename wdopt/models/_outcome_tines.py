@@ -83,10 +83,10 @@ def spin_law_of(rotor: TineRotor) -> SpinLaw:
     return SpinLaw(d.spin_min_rad_per_s, d.spin_max_rad_per_s)
 
 
-def smooth_clip(x: Array, lo: Array, hi: Array, softness: Array) -> Array:
+def smooth_clip(x: ArrayLike, lo: ArrayLike, hi: ArrayLike, softness: ArrayLike) -> Array:
     """lo + softplus(x - lo) - softplus(x - hi), each at scale ``softness``: clip(x, lo, hi)
     within about softness ln 2, smooth everywhere."""
-    k = softness
+    x, lo, hi, k = (jnp.asarray(a) for a in (x, lo, hi, softness))
     return lo + k * jax.nn.softplus((x - lo) / k) - k * jax.nn.softplus((x - hi) / k)
 
 
@@ -137,7 +137,7 @@ def _outcome(
             gap = tr.safe_norm(q - c) - rc - stats.weed_clearance_m - r_weed
             weight = weight * jax.nn.sigmoid(gap / contact)
 
-        def at_slot(frac: float, pass_offset: Array, pass_x: Array) -> Array:
+        def at_slot(frac: float, pass_offset: ArrayLike, pass_x: Array) -> Array:
             phase = frac * pitch + pass_offset - spin * pass_x / speed
             r = dataclasses.replace(rotor, spin_rad_per_s=spin, forward_speed_m_per_s=speed,
                                     phase_rad=phase)  # fmt: skip

@@ -3,8 +3,8 @@
 Zhang 2025's tine rotor: E[P_C] (weed control) and E[P_D] (seedling damage), eq. (30), under
 its controller's spin law (:func:`expected_tine_outcome`). Li 2015's cut-out disc: the
 probability that a crop's stem stays clear of the disc's solid part as the disc passes it, given
-the crop position error (:func:`cut_probability`; in tail form :func:`log_miss_probability`), which the camera pose sets
-(:func:`crop_position_sigma_m`).
+the crop position error (:func:`cut_probability`; in tail form :func:`log_miss_probability`),
+which the camera pose sets (:func:`crop_position_sigma_m`).
 
 Each is a Monte Carlo average over fixed draws from a given key (reparameterised: spacing = lo +
 (hi - lo) u, error = sigma z; common random numbers across designs) through the control law and

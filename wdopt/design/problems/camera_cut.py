@@ -5,7 +5,7 @@ cuts the weeds round a crop and leaves the crop: the probability that the stem s
 disc's solid part over its pass (:func:`wdopt.models.outcome.cut_probability`). The pass is the
 blade controller's: the cut-out bisector geared to the travelled distance at ``pass_ratio`` x the
 rig's nominal spin per metre (the controller's design picks 0.45 for rigs/li2015_intrarow.toml,
-``wdopt/runtime/controllers/_blades_design.py``), phased for the largest clearance, the axis held
+``wdopt/runtime/controllers/_blades_design.py``), at its symmetric phase, the axis held
 at the rig's lateral offset from the measured crop. The crop's measured position is off by the
 errors of :func:`wdopt.models.outcome.crop_position_sigma_m` at the evaluation points of
 ``camera_accuracy`` (the first plant spacing beyond the near image edge in each row): pixel
@@ -44,14 +44,19 @@ _OWN = ("speed_m_per_s", "speed_jitter_rel", "odometry_scale_rel", "latency_erro
         "pass_ratio", "stem_radius_m")  # fmt: skip
 
 
-def disc_pass(rig: Rig, p: Mapping[str, float], *, phases: int = 360) -> om.DiscPass:
-    """Return the controller's pass of the rig's disc (module docstring; not differentiated)."""
+def disc_pass(rig: Rig, p: Mapping[str, float]) -> om.DiscPass:
+    """Return the controller's pass of the rig's disc (module docstring; not differentiated).
+
+    The phase is the symmetric one the controller scores its gearing at (pi with the axis left
+    of the row, 0 right of it); for the Li rig it is also the blade model's best phase
+    (:func:`wdopt.models.blade.disc_best_phase_rad`, 1 deg grid).
+    """
     d = rig.blade
     assert isinstance(d, bm.CutoutDisc)  # checked by defaults()
     v = float(p["speed_m_per_s"])
     k = float(p["pass_ratio"]) * scalar(d.spin_rad_per_s) / float(rig.travel.speed_m_per_s)
     disc = dataclasses.replace(d, forward_speed_m_per_s=v, spin_rad_per_s=k * v)
-    phase = bm.disc_best_phase_rad(disc, float(p["stem_radius_m"]), phases=phases)
+    phase = jnp.pi if scalar(d.axis_lateral_m) > 0.0 else 0.0
     return om.DiscPass(dataclasses.replace(disc, phase_rad=phase), k, float(p["stem_radius_m"]))
 
 
