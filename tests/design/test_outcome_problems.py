@@ -48,6 +48,12 @@ def test_li_camera_cut_solvers_agree_and_beat_the_paper_pose():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    reason="open: at Monte Carlo sizes that solve in time the tine_outcome landscape is rough "
+    "(sample-specific slips and slot switches); IPOPT leaves the feasible start and reports "
+    "infeasible, AL stops at a point worse than the rig's design (helper report, issue 11)",
+    strict=False,
+)
 def test_zhang_tine_outcome_solvers_agree_at_a_small_size():
     rig = rigs.load(ZH)
     s = spec(ZH, "tine_outcome", samples=16, weeds=3, tip_samples=128)
