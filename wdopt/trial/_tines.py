@@ -63,12 +63,13 @@ def run_tines_trial(rig: Rig, field: TrialField, opts: TrialOptions, seed: int, 
     options = {"frame_scale": opts.frame_scale, **(session_options or {})}
     s = open_session(rig, source=cam, devices=hw, clock=clock, seed=seed, timer=timer,
                      options=options, frame_shape=frame_shape(rig, opts))  # fmt: skip
-    samples: list[tuple[float, float, float]] = []
+    samples: list[tuple[float, float, float, float]] = []
     x_end = max(p.x_m for p in field.layout.crops) + WINDOW_M + 0.05
 
     def sample() -> bool:
         d = hw.odometry.true_distance_m()
-        samples.append((clock.now_s(), d, hw.tines.turns_rad()))  # type: ignore[union-attr]
+        turns = hw.tines.turns_rad()  # type: ignore[union-attr]
+        samples.append((clock.now_s(), d, turns, s.runner.distance_m))
         return d >= x_end
 
     try:
@@ -76,8 +77,11 @@ def run_tines_trial(rig: Rig, field: TrialField, opts: TrialOptions, seed: int, 
         s.runner.run(duration_s=3.0 * x_end / v + 5.0, until=sample)
     finally:
         s.close()
-    t, d, phase = (np.array(a) for a in zip(*samples, strict=True))
+    t, d, phase, d_read = (np.array(a) for a in zip(*samples, strict=True))
+    # ``until`` runs before each tick: the loop's reading then is the previous tick's.
+    d_read = np.append(d_read[1:], math.nan)
     out = _score(rig, field, t, d, phase, opts)
+    out["outcome"].update(stem_errors(field, s.controller.passes, t, d, d_read))
     crops, weeds = out.pop("_crops"), out.pop("_weeds")
     trace = None
     if keep:
@@ -88,6 +92,36 @@ def run_tines_trial(rig: Rig, field: TrialField, opts: TrialOptions, seed: int, 
         distance_m=float(d[-1]), wall_s=time.perf_counter() - wall0,
         frames=s.runner.stats.frames, faults=dict(s.events.faults), trace=trace,
     )  # fmt: skip
+
+
+def stem_errors(field: TrialField, passes: list[dict[str, Any]], t: np.ndarray, d: np.ndarray,
+                d_read: np.ndarray) -> dict[str, float]:  # fmt: skip
+    """Mean and sd of the along-row error of the stems the controller passed, metres: where the
+    axis truly was relative to the stem (true distance - true stem x) at the tick the controller
+    reckoned it abeam (its odometry reading reached its estimate of the stem), so vision, odometry
+    slip and the delay of the estimate all count. Estimates matching no true crop within 50 mm
+    are left out."""
+    crops = np.array([c.x_m for c in field.layout.crops])
+    ok = np.isfinite(d_read)
+    err = []
+    for p in passes:
+        k = np.flatnonzero(ok & (d_read >= p["x_m"]))
+        if len(k) == 0 or len(crops) == 0:
+            continue
+        j = int(np.argmin(np.abs(crops - p["x_m"])))
+        if abs(crops[j] - p["x_m"]) > 0.05:
+            continue
+        i = int(k[0])  # first tick at or past the estimate: interpolate back to the crossing
+        if i > 0 and d_read[i] > d_read[i - 1]:
+            a = (p["x_m"] - d_read[i - 1]) / (d_read[i] - d_read[i - 1])
+            d_at = d[i - 1] + a * (d[i] - d[i - 1])
+        else:
+            d_at = d[i]
+        err.append(d_at - crops[j])
+    e = np.array(err)
+    if len(e) < 2:
+        return {"stem_error_mean_m": math.nan, "stem_error_sd_m": math.nan}
+    return {"stem_error_mean_m": float(e.mean()), "stem_error_sd_m": float(e.std(ddof=1))}
 
 
 def _tips_fn(rig: Rig) -> Any:
