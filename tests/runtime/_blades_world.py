@@ -9,7 +9,8 @@ frames are rendered at ``scale`` and the run loop told their size.
 
 Truth: each disc's phase and lift and the hitch's position at any time come from replaying the
 acknowledged commands of the simulated devices' records on fresh devices of the same parameters,
-queried at the wanted times (the record is the devices' own; the replay only reads it back). A
+queried at the wanted times (the record is the devices' own; the replay only reads it back: the
+field trial's :func:`wdopt.trial._blades_truth.replayed`). A
 stem's clearance is the blade model's signed distance from the stem centre to the disc's solid
 part, minus the stem radius (rig [field] stem_radius_mm), at the stem's true position relative to
 the disc axis: blade axis at world x = true distance, axis y = hitch + row line + axis lateral.
@@ -30,8 +31,9 @@ from wdopt.models.blade import disc_signed_distance_m
 from wdopt.runtime.clock import VirtualClock
 from wdopt.runtime.field import FieldLayout, crop_rows
 from wdopt.runtime.session import open_session
-from wdopt.runtime.sim import SimDiscs, SimHitch, devices_for
+from wdopt.runtime.sim import devices_for
 from wdopt.runtime.sources import SimCamera
+from wdopt.trial._blades_truth import hitch_position, replayed, twin_discs, twin_hitch
 from wdopt.vision.synthetic import GroundPlant
 
 ROW_SPACING_M = 0.5
@@ -183,23 +185,6 @@ def run_blades(
     return run
 
 
-def _replayed(device: Any, make: Callable[[VirtualClock], Any], times: np.ndarray,
-              read: Callable[[Any], Any]) -> list[Any]:  # fmt: skip
-    clock = VirtualClock(0.0)
-    twin = make(clock)
-    cmds = [c for c in device.commands if c.ack.acknowledged]
-    order = sorted([(c.t_s, 0, i) for i, c in enumerate(cmds)]
-                   + [(float(t), 1, i) for i, t in enumerate(times)])  # fmt: skip
-    out: list[Any] = [None] * len(times)
-    for t, kind, i in order:
-        clock.run_until(max(t, clock.now_s()))
-        if kind == 0:
-            getattr(twin, cmds[i].command)(*cmds[i].args)
-        else:
-            out[i] = read(twin)
-    return out
-
-
 @dataclass(frozen=True)
 class Passes:
     """Per crop that passed the blades in the run (n, ``crops``) and transit sample (S,
@@ -236,16 +221,9 @@ def passes(rig: Any, run: Run) -> Passes:
     dist = xs[:, None] + TRANSIT_M[None, :]
     times = np.interp(dist.ravel(), d, t)
     discs, hitch = run.hw.discs, run.hw.hitch
-    twin_discs = lambda c: SimDiscs(c, units=discs.units, spin_max_rad_per_s=discs.spin_max,  # noqa: E731
-                                    safe_phase_rad=discs.safe_phase, safe_state=discs.safe_state,
-                                    latency_s=discs.latency_s)  # fmt: skip
-    twin_hitch = lambda c: SimHitch(c, speed_max_m_per_s=hitch.speed_max,  # noqa: E731
-                                    travel_min_m=hitch.travel_min, travel_max_m=hitch.travel_max,
-                                    safe_position_m=hitch.safe_position,
-                                    latency_s=hitch.latency_s)  # fmt: skip
-    state = _replayed(discs, twin_discs, times, lambda q: [(q.phase_rad(j), q.is_lifted(j))
-                                                           for j in range(q.units)])  # fmt: skip
-    h = np.array(_replayed(hitch, twin_hitch, times, lambda q: q.position_m())).reshape(dist.shape)
+    state = replayed(discs, twin_discs(discs), times, lambda q, _: [
+        (q.phase_rad(j), q.is_lifted(j)) for j in range(q.units)])  # fmt: skip
+    h = np.array(replayed(hitch, twin_hitch(hitch), times, hitch_position)).reshape(dist.shape)
     n, m = dist.shape
     psi = np.array([state[k][rows[k // m]][0] for k in range(n * m)]).reshape(n, m)
     lifted = np.array([state[k][rows[k // m]][1] for k in range(n * m)]).reshape(n, m)
