@@ -14,7 +14,7 @@ from wdopt.runtime.sources import SimCamera
 RIGS = Path(__file__).resolve().parents[2] / "rigs"
 
 
-@pytest.mark.parametrize(("name", "iou_min"), [("li2015_intrarow", 0.85), ("zhang2025_corn", 0.95)])
+@pytest.mark.parametrize(("name", "iou_min"), [("li2015_intrarow", 0.93), ("zhang2025_corn", 0.95)])
 def test_polygon_raster_draws_the_mask_rasters_plants(name, iou_min):
     rig = rigs.load(RIGS / f"{name}.toml")
     layout = FieldLayout.from_rig(rig, seed=2, length_m=2.0, weeds_per_m2=60.0)
@@ -28,11 +28,11 @@ def test_polygon_raster_draws_the_mask_rasters_plants(name, iou_min):
     assert plant.sum() > 500
     iou = np.mean(lab_m[plant] == lab_p[plant])  # same plant at the pixel
     assert iou >= iou_min, iou
-    # Every plant the mask raster drew, the polygon raster drew; it also draws some weeds of
-    # under two pixels across that no pixel centre falls in (OpenCV fills a pixel an edge
-    # touches; a real sensor would show them blended): 11 of 143 plants on Li's field.
+    # The same plants are drawn, but for a few weeds of one or two pixels whose pixel centre
+    # lies on the outline's edge (the outline's chords against the exact curve): 1 of 143 on
+    # Li's field.
     drawn_m, drawn_p = set(np.unique(lab_m)), set(np.unique(lab_p))
-    assert drawn_m <= drawn_p and len(drawn_p - drawn_m) <= 0.1 * len(drawn_m)
+    assert len(drawn_m ^ drawn_p) <= 0.03 * len(drawn_m), drawn_m ^ drawn_p
     soil = ~plant
     assert abs(float(img_m[soil].mean()) - float(img_p[soil].mean())) < 1.0  # same soil
 

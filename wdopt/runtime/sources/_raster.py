@@ -9,11 +9,13 @@ on the ground, all plants of a frame are projected in one compiled call of
 :func:`wdopt.models.camera.ground_to_image` (distortion included, through the frame's own camera,
 so a bounced camera is exact), and OpenCV fills each polygon with 4 bits of sub-pixel precision.
 Pixels differ from the mask raster only along the outlines (chords between the samples, and
-OpenCV's edge rule): plant IoU >= 0.9 against the mask raster on the rigs' fields (tested).
+OpenCV's edge rule; plants under 3 px across are sampled at their pixel centres against the
+projected outline instead): plant IoU 0.96-0.97 against the mask raster on the rigs' fields (tested).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -24,6 +26,7 @@ from wdopt.vision.synthetic import GroundPlant
 VERTICES = 48  # outline samples per plant (a 4-lobed crop: 12 per lobe)
 SHIFT = 4  # OpenCV fillPoly fractional bits
 INSET_PX = 0.5
+SMALL_PX = 3.0  # plants under this many pixels across are point-sampled
 _PROJECT: dict[str, Any] = {}
 
 
@@ -66,9 +69,11 @@ def polygon_labels(cam: cm.PinholeCamera, plants: list[GroundPlant],
     pts[:n] = ring
     pts[n:] = ring[0]
     px = np.asarray(_project_fn()(cam, pts))[:n]
+    exact = px.copy()
     # OpenCV fills every pixel an edge touches; a pixel-centre test takes those whose centre is
     # inside. Pulling each vertex half a pixel towards the outline's centroid matches the two on
-    # plants a few pixels across (the weeds at 2-5 mm per pixel).
+    # plants a few pixels across; plants under SMALL_PX across (weeds at 2-5 mm per pixel) are
+    # sampled at their pixel centres against the outline itself, as the mask raster does.
     centre = px.mean(axis=1, keepdims=True)
     arm = px - centre
     length = np.hypot(arm[..., 0], arm[..., 1])[..., None]
@@ -79,6 +84,24 @@ def polygon_labels(cam: cm.PinholeCamera, plants: list[GroundPlant],
     ok &= (px[..., 0].max(1) >= -1) & (px[..., 0].min(1) <= w) & (px[..., 1].max(1) >= -1)
     ok &= px[..., 1].min(1) <= h
     ipts = np.round(np.where(ok[:, None, None], px, 0.0) * float(1 << SHIFT)).astype(np.int32)
+    lo, hi = exact.min(axis=1), exact.max(axis=1)  # (n, 2) pixel bounding boxes
+    small = (hi - lo).max(axis=1) < SMALL_PX
     for k in np.flatnonzero(ok):
-        cv2.fillPoly(labels, [ipts[k]], int(drawn[k] + 1), lineType=cv2.LINE_8, shift=SHIFT)
+        if small[k]:
+            _sample_small(labels, exact[k], lo[k], hi[k], int(drawn[k] + 1))
+        else:
+            cv2.fillPoly(labels, [ipts[k]], int(drawn[k] + 1), lineType=cv2.LINE_8, shift=SHIFT)
     return labels
+
+
+def _sample_small(labels: np.ndarray, poly: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  value: int) -> None:  # fmt: skip
+    """Set ``labels`` to ``value`` at the pixel centres inside ``poly`` (a small outline)."""
+    import cv2
+
+    h, w = labels.shape
+    contour = poly.astype(np.float32).reshape(-1, 1, 2)
+    for v in range(max(0, math.ceil(lo[1])), min(h - 1, math.floor(hi[1])) + 1):
+        for u in range(max(0, math.ceil(lo[0])), min(w - 1, math.floor(hi[0])) + 1):
+            if cv2.pointPolygonTest(contour, (float(u), float(v)), False) >= 0:
+                labels[v, u] = value
