@@ -6,11 +6,11 @@ probability that a crop's stem stays clear of the disc's solid part as the disc 
 the crop position error (:func:`cut_probability`; in tail form :func:`log_miss_probability`),
 which the camera pose sets (:func:`crop_position_sigma_m`).
 
-Each is a Monte Carlo average over fixed draws from a given key (reparameterised: spacing = lo +
-(hi - lo) u, error = sigma z; common random numbers across designs) through the control law and
-the kinematics of :mod:`wdopt.models.blade`, with soft contacts (a sigmoid of the clearance over a
-softness length) where the exact event is a step; what each approximates is stated in its
-private module's docstring (``_outcome_tines``, ``_outcome_disc``, ``_outcome_position``).
+The tine outcome is a deterministic quadrature over the row (Gauss-Legendre over the crop
+interval, a fixed weed grid, the stem's offset law in closed form), the disc's cut probability a
+Monte Carlo average over fixed normal draws from a given key, both through the control law and
+the kinematics of :mod:`wdopt.models.blade`; what each approximates is stated in its private
+module's docstring (``_outcome_tines``, ``_outcome_disc``, ``_outcome_position``).
 :func:`row_stats_from_trial` maps a simulated trial's options to the statistics.
 """
 
@@ -19,9 +19,7 @@ from ._outcome_disc import clear_extents_m as clear_extents_m
 from ._outcome_disc import cut_probability as cut_probability
 from ._outcome_disc import log_miss_probability as log_miss_probability
 from ._outcome_disc import pass_clearance_m as pass_clearance_m
-from ._outcome_field import RowDraws as RowDraws
 from ._outcome_field import RowStats as RowStats
-from ._outcome_field import draw_row as draw_row
 from ._outcome_position import PositionNoise as PositionNoise
 from ._outcome_position import crop_position_sigma_m as crop_position_sigma_m
 from ._outcome_position import row_stats_from_trial as row_stats_from_trial

@@ -5,8 +5,9 @@ alone (``tine_design``) is not what a grower gets over the season. This problem 
 mean over those speeds of the expected weed control rate E[P_C] (Zhang eq. (30)) subject to the
 expected seedling damage rate E[P_D](v) <= ``damage_max`` at each speed, both from
 :func:`wdopt.models.outcome.expected_tine_outcome`: the rotor under its controller's spin law over
-a stochastic row (spacings, canopy and weed sizes, the measured stem's position error), by Monte
-Carlo with fixed draws (``seed``) and soft contacts.
+a stochastic row (spacings, canopy and weed sizes, the measured stem's position error), by a
+deterministic quadrature (Gauss-Legendre over the crop interval, a fixed weed grid, the stem's
+offset law in closed form), so objective and constraints are smooth functions of the design.
 
 Variables: ``blade.radius_mm`` and the drive's top spin ``blade.drive.spin_max_rpm`` (the
 gearing of the motor: the paper's 30-40 rpm device range is 0.75 of its top spin, and the bottom
@@ -67,8 +68,11 @@ def build(
 ) -> Problem:
     """Build the tine-outcome problem (module docstring) for a rig with a tine rotor and drive."""
     speeds = jnp.asarray([float(v) for v in options["speeds_m_per_s"]])
-    key = jax.random.PRNGKey(int(options["seed"]))
-    sizes = {k: int(options[k]) for k in ("samples", "weeds", "tip_samples")}
+    sizes: dict[str, Any] = {k: int(options[k]) for k in ("spacing_nodes", "tip_samples",
+                                                           "stem_grid")}  # fmt: skip
+    sizes["weed_grid"] = tuple(int(n) for n in options["weed_grid"])
+    # Gap terms only where gaps can occur (their nodes would triple the work at gap_rate 0).
+    sizes["gaps"] = 2 if float(params["gap_rate"]) > 0.0 else 0
 
     def outcomes(r: Rig, p: Mapping[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
         rotor = r.blade
@@ -77,8 +81,8 @@ def build(
 
         def at(v: jax.Array) -> tuple[jax.Array, jax.Array]:
             return om.expected_tine_outcome(
-                rotor, stats, v, key, law=law, contact_softness_m=p["contact_softness_m"],
-                min_softness_m=p["min_softness_m"], **sizes,
+                rotor, stats, v, law=law, weed_width_m=p["weed_width_m"],
+                contact_softness_m=p["contact_softness_m"], **sizes,
             )  # fmt: skip
 
         return jax.vmap(at)(speeds)
@@ -126,8 +130,8 @@ def defaults(rig: Rig, options: Mapping[str, Any]) -> dict[str, float]:
         "stem_position_error_m": 0.010,
         "damage_max": 0.02,
         "spin_range_ratio": scalar(d.spin_min_rad_per_s) / scalar(d.spin_max_rad_per_s),
+        "weed_width_m": scalar(b.tine_width_m),
         "contact_softness_m": 5e-4,
-        "min_softness_m": 2.5e-4,
     }
 
 
@@ -137,10 +141,10 @@ BUILDER = Builder(
     defaults=defaults,
     options={
         "speeds_m_per_s": [0.30, 0.40, 0.45, 0.55],
-        "samples": 96,
-        "weeds": 6,
-        "tip_samples": 384,
-        "seed": 0,
+        "spacing_nodes": 2,
+        "weed_grid": [24, 24],
+        "tip_samples": 16,
+        "stem_grid": 32,
     },
     summary="tine radius and drive range maximising E[P_C] over speeds at E[P_D] <= 2 % (Zhang)",
 )
