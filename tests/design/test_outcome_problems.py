@@ -49,14 +49,14 @@ def test_li_camera_cut_solvers_agree_and_beat_the_paper_pose():
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    reason="open: at Monte Carlo sizes that solve in time the tine_outcome landscape is rough "
-    "(sample-specific slips and slot switches); IPOPT leaves the feasible start and reports "
-    "infeasible, AL stops at a point worse than the rig's design (helper report, issue 11)",
+    reason="open: the quadrature model is smooth and AL converges (R 116 mm, 44 rpm, damage "
+    "active at 0.30 m/s), but IPOPT stops on Error_In_Step_Computation at another point "
+    "(R 119 mm, 49 rpm; KKT residual 0.1) and each solve takes 10-13 min on the 2-core VM",
     strict=False,
 )
 def test_zhang_tine_outcome_solvers_agree_at_a_small_size():
     rig = rigs.load(ZH)
-    s = spec(ZH, "tine_outcome", samples=16, weeds=3, tip_samples=128)
+    s = spec(ZH, "tine_outcome", weed_grid=[8, 8])
     s = dataclasses.replace(s, starts={})
     a = optimise(rig, s, solver="al", choice={"blade.tine_count": 3})
     b = optimise(rig, s, solver="ipopt", choice={"blade.tine_count": 3})

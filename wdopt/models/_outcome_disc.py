@@ -19,10 +19,13 @@ exactly (its own lag is not modelled); the stem stands on a straight row.
 from __future__ import annotations
 
 import dataclasses
+from collections import OrderedDict
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
@@ -95,42 +98,59 @@ def cut_probability(
     return jnp.mean(jax.nn.sigmoid(c / softness_m))
 
 
-def clear_extents_m(p: DiscPass, *, reach_m: float = 0.3, iters: int = 32,
+_EXTENTS: OrderedDict[tuple[Any, ...], Array] = OrderedDict()  # by value of the pass, bounded
+_EXTENTS_SIZE = 16
+_STEPS = 60
+
+
+def clear_extents_m(p: DiscPass, *, reach_m: float = 0.3, levels: int = 5,
                     samples: int = 512) -> Array:  # fmt: skip
     """Return how far the crop may be off along -x, +x, -y, +y with the stem still clear (4,), m.
 
     Along each half axis from the nominal pass (clear there): the first of 60 steps out to
-    ``reach_m`` where the stem is cut, then bisection in that step (so a ray that crosses the cut
-    region and leaves it again, the axis passing beyond the stem, stops at the first crossing);
-    ``reach_m`` where the stem is clear all the way. Not differentiated: the extents are the
-    pass's, fixed for a camera design.
+    ``reach_m`` where the stem is cut, then ``levels`` - 1 times the first of 60 steps inside
+    that step (so a ray that crosses the cut region and leaves it again, the axis passing beyond
+    the stem, stops at the first crossing; resolution reach / 60^levels); ``reach_m`` where the
+    stem is clear all the way. Every level evaluates the same (4, 60) clearances, so one
+    compilation serves them all, and the result is kept per pass value (a problem built again
+    for the same pass does not search again). Not differentiated: the extents are the pass's,
+    fixed for a camera design.
     """
-    return _extents(p, jnp.asarray(reach_m, float), iters, samples)
+    leaves, tree = jax.tree_util.tree_flatten(p)
+    concrete = not any(isinstance(x, jax.core.Tracer) for x in leaves)
+    key = (tree, tuple(np.asarray(x).tobytes() for x in leaves), float(reach_m), levels,
+           samples) if concrete else None  # fmt: skip
+    if key is not None and key in _EXTENTS:
+        _EXTENTS.move_to_end(key)
+        return _EXTENTS[key]
+    lo = jnp.zeros(4)
+    hi = jnp.full(4, float(reach_m))
+    frac = jnp.arange(1, _STEPS + 1) / _STEPS
+    never = None
+    for level in range(levels):
+        steps = lo[:, None] + (hi - lo)[:, None] * frac  # (4, 60)
+        ok = _clear_along(p, steps, samples)
+        first = jnp.argmin(ok, axis=1)  # the first cut step
+        if level == 0:
+            never = jnp.all(ok, axis=1)
+        new_hi = steps[jnp.arange(4), first]
+        lo = jnp.where(first > 0, steps[jnp.arange(4), jnp.maximum(first - 1, 0)], lo)
+        hi = new_hi
+    assert never is not None
+    out = jax.lax.stop_gradient(jnp.where(never, float(reach_m), 0.5 * (lo + hi)))
+    if key is not None:
+        _EXTENTS[key] = out
+        while len(_EXTENTS) > _EXTENTS_SIZE:
+            _EXTENTS.popitem(last=False)
+    return out
 
 
 @eqx.filter_jit
-def _extents(p: DiscPass, reach: Array, iters: int, samples: int) -> Array:
+def _clear_along(p: DiscPass, dist: Array, samples: int) -> Array:
+    """Whether the stem is clear (4, K) with the crop off by dist (4, K) along -x, +x, -y, +y."""
     dirs = jnp.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
-
-    def clear(dist: Array) -> Array:  # dist (4, ...) along each direction
-        e = dirs.reshape(4, *([1] * (dist.ndim - 1)), 2) * dist[..., None]
-        return pass_clearance_m(p, e[..., 0], e[..., 1], samples=samples) > 0.0
-
-    steps = jnp.linspace(0.0, 1.0, 61)[1:] * reach
-    ok = clear(jnp.broadcast_to(steps, (4, steps.size)))  # (4, 60)
-    never = jnp.all(ok, axis=1)
-    first = jnp.argmin(ok, axis=1)  # the first cut step
-    hi0 = steps[first]
-    lo0 = jnp.where(first > 0, steps[jnp.maximum(first - 1, 0)], 0.0)
-
-    def body(_: int, b: tuple[Array, Array]) -> tuple[Array, Array]:
-        lo, hi = b
-        mid = 0.5 * (lo + hi)
-        good = clear(mid)
-        return jnp.where(good, mid, lo), jnp.where(good, hi, mid)
-
-    lo, hi = jax.lax.fori_loop(0, iters, body, (lo0, hi0))
-    return jax.lax.stop_gradient(jnp.where(never, reach, 0.5 * (lo + hi)))
+    e = dirs[:, None, :] * dist[..., None]
+    return pass_clearance_m(p, e[..., 0], e[..., 1], samples=samples) > 0.0
 
 
 def log_miss_probability(extents_m: ArrayLike, sigma_x_m: ArrayLike, sigma_y_m: ArrayLike,
