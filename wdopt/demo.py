@@ -52,6 +52,12 @@ def _design(rig: Rig, folder: Path, echo: Callable[[str], object]) -> tuple[list
     written: list[Path] = []
     lines: list[str] = []
     for name, spec in load_problem_file(path).items():
+        if not spec.in_demo:  # too slow for the default job: `wdopt optimise --problem NAME`
+            echo(f"{rig.name} / {name}: not in the demo (in_demo = false); "
+                 f"wdopt optimise {rig.source} --problem {name}")  # fmt: skip
+            lines.append(f"| {rig.name} | {name} | not in the demo (`wdopt optimise --problem "
+                         f"{name}`) | | | | | | |")  # fmt: skip
+            continue
         ours = optimise(rig, spec, solver="al")
         check = optimise(rig, spec, solver="ipopt", choice=ours.choice)
         written += write_outcome(ours, folder)

@@ -53,7 +53,8 @@ BUILDERS: dict[str, Builder] = {
         camera_cut.BUILDER,
     )
 }
-_KEYS = {"builder", "title", "variables", "params", "options", "discrete", "starts", "notes"}
+_KEYS = {"builder", "title", "variables", "params", "options", "discrete", "starts", "notes",
+         "in_demo"}  # fmt: skip
 
 
 class ProblemFileError(ProblemError):
@@ -74,6 +75,7 @@ class ProblemSpec:
     starts: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     notes: str = ""
     source: str = ""
+    in_demo: bool = True
 
 
 def problem_file_for(rig_path: str | Path) -> Path:
@@ -152,6 +154,9 @@ def _spec(source: str, name: str, table: Any) -> ProblemSpec:
     title = table.get("title", name)
     if not isinstance(title, str):
         raise ProblemFileError(f"{where}: title must be a string")
+    in_demo = table.get("in_demo", True)
+    if not isinstance(in_demo, bool):
+        raise ProblemFileError(f"{where}: in_demo must be true or false, got {in_demo!r}")
     return ProblemSpec(
         name=name,
         builder=builder,
@@ -163,6 +168,7 @@ def _spec(source: str, name: str, table: Any) -> ProblemSpec:
         starts=starts,
         notes=str(table.get("notes", "")),
         source=source,
+        in_demo=in_demo,
     )
 
 
