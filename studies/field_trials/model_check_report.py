@@ -61,7 +61,7 @@ def measured_error(name: str) -> tuple[float, float]:
     return float(m.mean()), float(math.sqrt(np.mean(np.square(sds)) + m.var()))
 
 
-def model_at(name: str, bias: float, sd: float, *, samples: int = 512) -> dict[str, float]:
+def model_at(name: str, bias: float, sd: float) -> dict[str, float]:
     import jax
     import jax.numpy as jnp
 
@@ -73,13 +73,12 @@ def model_at(name: str, bias: float, sd: float, *, samples: int = 512) -> dict[s
     stats = om.row_stats_from_trial(rig, opts, error_x_m=sd, speed_m_per_s=speed)
     stats = stats.__class__(**{**{f: getattr(stats, f) for f in stats.__dataclass_fields__},
                                "bias_x_m": bias})  # fmt: skip
-    key = jax.random.PRNGKey(0)
 
     def f(r: Any) -> Any:
         import equinox as eqx
 
         rotor = eqx.tree_at(lambda b: b.radius_m, rig.blade, r)
-        pc, pd = om.expected_tine_outcome(rotor, stats, speed, key, samples=samples)
+        pc, pd = om.expected_tine_outcome(rotor, stats, speed)
         return jnp.stack([pc, pd])
 
     val = np.asarray(f(jnp.asarray(radius)))

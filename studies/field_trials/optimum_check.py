@@ -54,11 +54,8 @@ def _mean(runs: list[Any], key: str) -> float:
 
 
 def li(trials: int) -> dict[str, Any]:
-    import equinox as eqx
-
     from wdopt import rigs
-    from wdopt.design.problems import camera_accuracy as ca
-    from wdopt.models import outcome as om
+    from wdopt.design.problems import camera_cut as cc
     from wdopt.trial import TrialOptions, run_trials
 
     path = RIGS / "li2015_intrarow.toml"
@@ -67,20 +64,10 @@ def li(trials: int) -> dict[str, Any]:
     opts = TrialOptions(length_m=5.0, speed_m_per_s=1.5 / 3.6, height_vibration_m=0.01,
                         tilt_vibration_rad=math.radians(0.5), speed_jitter_rel=0.03,
                         odometry_scale_rel=0.005)  # fmt: skip
-    p = {k: float(v) for k, v in out.compiled.problem.params.items()}
     res: dict[str, Any] = {"solve": summary, "poses": {}}
     for name, r in (("rig", rig), ("optimum", best)):
         cam = r.camera
-        noise = om.PositionNoise(
-            pixel_error_px=p["pixel_error_px"], height_vibration_m=p["height_vibration_m"],
-            tilt_vibration_rad=p["tilt_vibration_rad"], speed_m_per_s=p["speed_m_per_s"],
-            speed_jitter_rel=p["speed_jitter_rel"], latency_s=p["actuation_latency_s"],
-            latency_error_s=p["latency_error_s"], odometry_scale_rel=p["odometry_scale_rel"],
-        )  # fmt: skip
-        c = ca._cam(r, True)
-        sx, sy, bias = (float(v) for v in om.crop_position_sigma_m(
-            c, ca._evaluation_points(r, c, out.compiled.params()), noise))  # fmt: skip
-        r = eqx.tree_at(lambda q: q.camera, r, cam)
+        sx, sy, bias = (float(v) for v in cc.position_sigmas(r, out.compiled.params()))
         runs = run_trials(r, opts, trials=trials, seed=100)
         counts: dict[str, int] = {}
         for run in runs:

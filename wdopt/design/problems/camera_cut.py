@@ -60,6 +60,22 @@ def disc_pass(rig: Rig, p: Mapping[str, float]) -> om.DiscPass:
     return om.DiscPass(dataclasses.replace(disc, phase_rad=phase), k, float(p["stem_radius_m"]))
 
 
+def position_noise(p: Mapping[str, Any]) -> om.PositionNoise:
+    """The crop position noise of the problem's parameters ``p`` (SI)."""
+    return om.PositionNoise(
+        pixel_error_px=p["pixel_error_px"], height_vibration_m=p["height_vibration_m"],
+        tilt_vibration_rad=p["tilt_vibration_rad"], speed_m_per_s=p["speed_m_per_s"],
+        speed_jitter_rel=p["speed_jitter_rel"], latency_s=p["actuation_latency_s"],
+        latency_error_s=p["latency_error_s"], odometry_scale_rel=p["odometry_scale_rel"],
+    )  # fmt: skip
+
+
+def position_sigmas(r: Rig, p: Mapping[str, Any], square: bool = True) -> tuple[Any, Any, Any]:
+    """(sigma_x, sigma_y, bias_x) of a crop position at the blades with rig ``r``'s camera, m."""
+    cam = ca._cam(r, square)
+    return om.crop_position_sigma_m(cam, ca._evaluation_points(r, cam, p), position_noise(p))
+
+
 def build(
     rig: Rig,
     variables: tuple[Variable, ...],
@@ -74,14 +90,7 @@ def build(
     extents = om.clear_extents_m(the_pass, samples=int(options["clearance_samples"]))
 
     def objective(r: Rig, p: Mapping[str, jax.Array]) -> jax.Array:
-        cam = ca._cam(r, square)
-        noise = om.PositionNoise(
-            pixel_error_px=p["pixel_error_px"], height_vibration_m=p["height_vibration_m"],
-            tilt_vibration_rad=p["tilt_vibration_rad"], speed_m_per_s=p["speed_m_per_s"],
-            speed_jitter_rel=p["speed_jitter_rel"], latency_s=p["actuation_latency_s"],
-            latency_error_s=p["latency_error_s"], odometry_scale_rel=p["odometry_scale_rel"],
-        )  # fmt: skip
-        sx, sy, bias = om.crop_position_sigma_m(cam, ca._evaluation_points(r, cam, p), noise)
+        sx, sy, bias = position_sigmas(r, p, square)
         return -om.log_miss_probability(extents, sx, sy, bias) / jnp.log(10.0)
 
     return Problem(
