@@ -29,7 +29,9 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
         try:
             value = json.loads(text)
         except json.JSONDecodeError:
-            raise CliError(f"--set {item!r}: VALUE must be a number (or [lo, hi])") from None
+            if key != "raster":
+                raise CliError(f"--set {item!r}: VALUE must be a number (or [lo, hi])") from None
+            value = text.strip()
         out[key] = tuple(value) if isinstance(value, list) else value
     return out
 

@@ -12,11 +12,11 @@ simulated camera (:class:`wdopt.runtime.sources.SimCamera`) with the trial's dis
   ``odometry_scale_rel``), cut at 3 sigma): wheel slip the controller cannot see.
 - actuators: the tine motor's, discs' and hitch's latency set to ``latency_s`` when given (the
   controller still compensates the rig's nominal latency).
-- camera: frames at ``frame_scale`` of the camera's size, plants drawn by the fast polygon raster
-  (:mod:`wdopt.runtime.sources._raster`: 2-3x faster on Li's weedy field), bounced per frame by
-  ``height_vibration_m`` / ``tilt_vibration_rad``; time-triggered at the camera's frame rate (0.1 s
-  when the rig gives none) unless the trial asks otherwise (Zhang's controller triggers its
-  frames by distance: its camera can capture at any tick).
+- camera: frames at ``frame_scale`` of the camera's size, plants drawn by ``raster`` (default the
+  polygon raster, :mod:`wdopt.runtime.sources._raster`: 2-3x faster on Li's weedy field),
+  bounced per frame by ``height_vibration_m`` / ``tilt_vibration_rad``; time-triggered at the
+  camera's frame rate (0.1 s when the rig gives none) unless the trial asks otherwise (Zhang's
+  controller triggers its frames by distance: its camera can capture at any tick).
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def trial_camera(rig: Rig, field: TrialField, opts: TrialOptions, seed: int,
         texture=opts.texture,
         height_vibration_m=opts.height_vibration_m,
         tilt_vibration_rad=opts.tilt_vibration_rad,
-        **{"raster": "polygon", **kwargs},
+        **{"raster": opts.raster, **kwargs},
     )
 
 

@@ -33,6 +33,10 @@ Machine:
 - ``latency_s``: the actuators' true latency (None: the rig's ``actuation_latency``, which the
   controller compensates; a different value is a latency the controller does not know).
 - ``frame_scale``: frames rendered at this fraction of the camera's size (the controller is told).
+- ``raster``: how the simulated camera draws plants: ``"polygon"`` (projected outlines, 2-3x
+  faster on weedy fields) or ``"mask"`` (pixel centres tested against the shapes, the vision
+  tests' pixels); they differ along outlines only, yet a pipeline's segmentation can tip on it
+  (the field trial study's Xiong tray, seed 3).
 
 Scoring:
 
@@ -49,6 +53,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+RASTERS = ("polygon", "mask")  # wdopt.runtime.sources._render.RASTERS
 NONE_OR_POSITIVE = ("spacing_m", "stem_radius_m", "speed_m_per_s", "weeds_per_m2", "latency_s",
                     "tine_working_width_m")  # fmt: skip
 
@@ -76,6 +81,7 @@ class TrialOptions:
     latency_s: float | None = None
     frame_scale: float = 0.5
     tine_working_width_m: float | None = None
+    raster: str = "polygon"
 
     def __post_init__(self) -> None:
         def bad(name: str, need: str) -> ValueError:
@@ -83,6 +89,10 @@ class TrialOptions:
 
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name == "raster":
+                if v not in RASTERS:
+                    raise bad(f.name, f"one of {RASTERS}")
+                continue
             if f.name == "weed_radius_m":
                 lo, hi = (float(a) for a in v)
                 if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
