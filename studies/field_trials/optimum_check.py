@@ -120,7 +120,7 @@ def table(res: dict[str, Any]) -> str:
     lines: list[str] = []
     if "li" in res:
         s = res["li"]["solve"]
-        lines += [f"## Li camera_cut: optimum {s['x_si']} ({', '.join(s['paths'])}), "
+        lines += [f"## Li camera_cut: optimum (SI) {s['x_si']} ({', '.join(s['paths'])}), "
                   f"objective {s['objective']:.3f} (-log10 miss), {s['status']}", "",
                   "| pose | tilt (deg) | height (m) | model sigma_x / sigma_y (mm) | trial "
                   "distance error sd (mm) | offset error sd (mm) | crops cut / crops |",
@@ -135,7 +135,7 @@ def table(res: dict[str, Any]) -> str:
         lines.append("")
     if "zhang" in res:
         s = res["zhang"]["solve"]
-        lines += [f"## Zhang tine_outcome: optimum {s['x_si']} ({', '.join(s['paths'])}), "
+        lines += [f"## Zhang tine_outcome: optimum (SI) {s['x_si']} ({', '.join(s['paths'])}), "
                   f"choice {s['choice']}, objective {s['objective']:.4f}, {s['status']}", "",
                   "| design | speed (m/s) | trial P_C | model E[P_C] | trial P_D | model E[P_D] |",
                   "|---|---|---|---|---|---|"]  # fmt: skip

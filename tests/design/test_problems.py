@@ -175,7 +175,7 @@ variables = [{ path = "gimbals.0.height_mm", lower = 150.0, upper = 600.0 }]
         (GOOD + "[h.discrete]\nsegment_size = []\n", "non-empty list"),
         (GOOD + "[h.params]\nresolution_max_mm = 'x'\n", "finite number"),
         (GOOD.replace("variables", "variabels"), "unknown key(s)"),
-        (GOOD.replace('builder = ', 'in_demo = "no"\nbuilder = '), "in_demo must be true or false"),
+        (GOOD.replace("builder = ", 'in_demo = "no"\nbuilder = '), "in_demo must be true or false"),
         ("[h\n", "not valid TOML"),
     ],
 )

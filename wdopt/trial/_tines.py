@@ -81,7 +81,7 @@ def run_tines_trial(rig: Rig, field: TrialField, opts: TrialOptions, seed: int, 
     # ``until`` runs before each tick: the loop's reading then is the previous tick's.
     d_read = np.append(d_read[1:], math.nan)
     out = _score(rig, field, t, d, phase, opts)
-    out["outcome"].update(stem_errors(field, s.controller.passes, t, d, d_read))
+    out["outcome"].update(stem_errors(field, s.controller.passes, t, d, d_read))  # type: ignore[attr-defined]
     crops, weeds = out.pop("_crops"), out.pop("_weeds")
     trace = None
     if keep:

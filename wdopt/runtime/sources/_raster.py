@@ -10,7 +10,8 @@ on the ground, all plants of a frame are projected in one compiled call of
 so a bounced camera is exact), and OpenCV fills each polygon with 4 bits of sub-pixel precision.
 Pixels differ from the mask raster only along the outlines (chords between the samples, and
 OpenCV's edge rule; plants under 3 px across are sampled at their pixel centres against the
-projected outline instead): plant IoU 0.96-0.97 against the mask raster on the rigs' fields (tested).
+projected outline instead): plant IoU 0.96-0.97 against the mask raster on the rigs' fields
+(tested).
 """
 
 from __future__ import annotations
