@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -148,6 +149,27 @@ def _pixel_ground(cam: cm.PinholeCamera) -> jax.Array:
     return cm.image_to_ground(cam, px)
 
 
+_GRIDS: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
+_GRIDS_MAX = 16
+
+
 def pixel_ground_grid(cam: cm.PinholeCamera) -> np.ndarray:
-    """Return the ground point (H, W, 2) under every pixel centre (NaN above the horizon)."""
-    return np.asarray(_pixel_ground(cam))
+    """Return the ground point (H, W, 2) under every pixel centre (NaN above the horizon).
+
+    Read-only, and remembered for the last 16 cameras (by their values): a simulated camera, a
+    trial field's view and a pipeline ask for the same grid of the same camera, and each costs
+    5-15 ms.
+    """
+    leaves = jax.tree_util.tree_leaves(cam)
+    key = (cam.image_width_px, cam.image_height_px,
+           *(np.asarray(v).dtype.str + np.asarray(v).tobytes().hex() for v in leaves))  # fmt: skip
+    grid = _GRIDS.get(key)
+    if grid is None:
+        grid = np.asarray(_pixel_ground(cam))
+        grid.flags.writeable = False
+        _GRIDS[key] = grid
+        if len(_GRIDS) > _GRIDS_MAX:
+            _GRIDS.popitem(last=False)
+    else:
+        _GRIDS.move_to_end(key)
+    return grid
