@@ -118,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.what == "trials":
         run_trials(a.trials, a.workers)
         return 0
+    if not TRIALS_FILE.exists():
+        p.error(f"no trials in {TRIALS_FILE} (not kept in git: 1.7 MB): run 'trials' first")
     from model_check_report import report  # the model side (beside this script)
 
     report(TRIALS_FILE, OUT)
