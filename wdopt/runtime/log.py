@@ -58,6 +58,7 @@ class RunLog:
         self.records = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: TextIO = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (closed by close)
+        self._size = self.path.stat().st_size  # bytes in the current file (counted, not tell())
         self._lines: queue.SimpleQueue[str | None] = queue.SimpleQueue()
         self._error: OSError | None = None
         self._writer = threading.Thread(target=self._write_lines, name="run-log", daemon=True)
@@ -79,9 +80,11 @@ class RunLog:
     def _write_lines(self) -> None:
         while (line := self._lines.get()) is not None:
             try:
-                if self._fh.tell() > 0 and self._fh.tell() + len(line) > self.max_bytes:
+                n = len(line.encode("utf-8"))
+                if self._size > 0 and self._size + n > self.max_bytes:
                     self._rotate()
                 self._fh.write(line)
+                self._size += n
                 if self._lines.empty():
                     self._fh.flush()
             except OSError as exc:
@@ -100,6 +103,7 @@ class RunLog:
                     os.replace(src, self.path.with_name(f"{self.path.name}.{k + 1}"))
             os.replace(self.path, self.path.with_name(f"{self.path.name}.1"))
         self._fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
+        self._size = 0
 
     def flush(self) -> None:
         """Wait until every queued record is on disk."""
