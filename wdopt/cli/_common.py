@@ -14,6 +14,7 @@ _INPUT_ERRORS = (
     ("wdopt.report.rig", "ReportError"),
     ("wdopt.design.problem", "ProblemError"),
     ("wdopt.plan.targets", "TargetsError"),
+    ("wdopt.sweep.study", "StudyError"),
 )
 
 

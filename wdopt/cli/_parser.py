@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import demo, detect, optimise, plan, rig, run, trial
+from . import demo, detect, optimise, plan, rig, run, sweep, trial
 
 _EPILOG = (
     "Compiled JAX programs are cached in $WDOPT_CACHE_DIR/jax (default "
@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_run(sub)
     _add_trial(sub)
+    _add_sweep(sub)
     return parser
 
 
@@ -222,3 +223,27 @@ def _add_trial(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plots", metavar="DIR", help="write a figure of each speed's first trial")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=trial.run)
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run a batch study (a study file), or `sweep show DIR` to read one back",
+        description="wdopt sweep STUDY.toml [--out DIR] [--resume] [--workers N | --dask ADDR]; "
+        "wdopt sweep show DIR [--plots DIR] [--json]",
+    )
+    p.add_argument("study", metavar="STUDY.toml|show", help="the study file, or `show`")
+    p.add_argument("dir", nargs="?", metavar="DIR", help="with `show`: the results folder")
+    p.add_argument("--out", metavar="DIR", help="results folder (default out/<study name>)")
+    p.add_argument("--resume", action="store_true",
+                   help="finish the study in --out from its last completed chunk")  # fmt: skip
+    engine = p.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=positive_int, metavar="N",
+                        help="run the chunks on a local Dask cluster of N processes")  # fmt: skip
+    engine.add_argument("--dask", metavar="ADDR",
+                        help="run the chunks on the Dask scheduler at ADDR")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--plots", metavar="DIR", help="show: write the plots here (default DIR/plots)")
+    p.add_argument("--no-plots", action="store_true", help="show: summary only")
+    p.add_argument("--json", action="store_true", help="show: the summary as JSON")
+    p.set_defaults(func=sweep.run)

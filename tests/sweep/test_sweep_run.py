@@ -1,0 +1,239 @@
+"""Running studies: values against the models, storage, failed samples, resume after SIGKILL,
+Dask, device sharding and the CLI."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+import zarr
+
+from wdopt.cli import main
+from wdopt.design.problems._builder import replace_path
+from wdopt.rigs import load
+from wdopt.sweep.functions import sweep_function
+from wdopt.sweep.runner import run_study
+from wdopt.sweep.show import load_results, summary
+from wdopt.sweep.study import StudyError
+
+ROOT = Path(__file__).resolve().parents[2]
+LI = ROOT / "rigs" / "li2015_intrarow.toml"
+XIONG = ROOT / "rigs" / "xiong2017_laser.toml"
+
+
+def study_file(
+    tmp_path: Path,
+    *,
+    sampler: str = "grid",
+    chunk: int = 8,
+    extra: str = "",
+    tilt_upper: float = 30.0,
+    name: str = "s.toml",
+) -> Path:
+    if sampler == "grid":
+        head, tilt, height = "", "points = 5", "values = [1.5, 2.0]"
+    else:
+        head, tilt, height = "samples = 256\nseed = 1", "", "lower = 1.5\nupper = 2.0"
+    text = f"""
+[study]
+rig = "{LI}"
+sampler = "{sampler}"
+chunk = {chunk}
+{head}
+
+[[variable]]
+path = "camera.tilt_deg"
+lower = 10.0
+upper = {tilt_upper}
+{tilt}
+
+[[variable]]
+path = "camera.mount_height_m"
+{height}
+
+[[output]]
+name = "gsd_top"
+model = "gsd_top_along_m_per_px"
+
+[[output]]
+model = "footprint_nearest_ahead_m"
+{extra}
+"""
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def direct(rig_path: Path, name: str, values: dict[str, float]) -> float:
+    rig = load(rig_path)
+    for path, v in values.items():
+        rig = replace_path(rig, path.split("."), v)
+    return float(sweep_function(name).fn(rig))
+
+
+def test_grid_study_writes_a_labelled_zarr_dataset_equal_to_the_models(tmp_path):
+    s = run_study(study_file(tmp_path), tmp_path / "out", progress=False)
+    assert s.samples == 10 and s.chunks_run == 2 and s.status_counts == {0: 10}
+    ds = xr.open_zarr(tmp_path / "out" / "results.zarr", consolidated=False)
+    assert ds["gsd_top"].dims == ("camera.tilt_deg", "camera.mount_height_m")
+    assert ds["camera.tilt_deg"].values.tolist() == [10, 15, 20, 25, 30]
+    for tilt, height in ((15.0, 2.0), (30.0, 1.5)):
+        got = float(ds["gsd_top"].sel({"camera.tilt_deg": tilt, "camera.mount_height_m": height}))
+        want = direct(
+            LI, "gsd_top_along_m_per_px", {"camera.tilt_deg": tilt, "camera.mount_height_m": height}
+        )
+        assert got == pytest.approx(want, rel=1e-12)
+    assert json.loads(ds.attrs["rig_files"])[str(LI)]  # sha256 of the rig file
+    assert ds.attrs["study_hash"] and ds.attrs["git_revision"]
+
+
+def test_sampled_study_writes_parquet_and_records_failed_samples(tmp_path):
+    # Tilted to 85 deg the image's top row looks past the horizon: that GSD is not finite,
+    # which the sample's status records; the study does not stop.
+    s = run_study(
+        study_file(tmp_path, sampler="sobol", chunk=64, tilt_upper=85.0),
+        tmp_path / "out",
+        progress=False,
+    )
+    frame = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    assert len(frame) == 256 and list(frame.columns)[:3] == [
+        "rig",
+        "camera.tilt_deg",
+        "camera.mount_height_m",
+    ]
+    bad = frame["status"] == 1
+    assert 0 < bad.sum() < 256 and s.status_counts[1] == int(bad.sum())
+    outs = frame[["gsd_top", "footprint_nearest_ahead_m"]]
+    assert not np.isfinite(outs[bad]).all(axis=1).any()  # each failed sample has a NaN or inf
+    assert np.isfinite(outs[~bad]).all().all()
+    x = frame.iloc[7]
+    want = direct(
+        LI,
+        "footprint_nearest_ahead_m",
+        {
+            "camera.tilt_deg": x["camera.tilt_deg"],
+            "camera.mount_height_m": x["camera.mount_height_m"],
+        },
+    )
+    assert x["footprint_nearest_ahead_m"] == pytest.approx(want, rel=1e-12)
+    info = summary(tmp_path / "out")
+    assert info["status"] == {"ok": int((~bad).sum()), "nonfinite": int(bad.sum())}
+    table, attrs = load_results(tmp_path / "out")
+    assert len(table) == 256 and attrs["study_hash"] and attrs["study_text"].startswith("\n[study]")
+
+
+def test_a_sweep_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
+    study = study_file(tmp_path, sampler="sobol", chunk=4)  # 64 chunks
+    ref = run_study(study, tmp_path / "ref", progress=False)
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wdopt.cli", "sweep", str(study), "--out", str(out), "--quiet"],
+        cwd=tmp_path,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    done = 0
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            done = int(np.sum(zarr.open_group(str(out / "raw.zarr"), mode="r")["done"][:]))
+        except Exception:  # the store is being created
+            done = 0
+        if done >= 3:
+            break
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    left = 64 - int(np.sum(zarr.open_group(str(out / "raw.zarr"), mode="r")["done"][:]))
+    assert done >= 3 and left > 0, "the run must be killed mid-way for this test to mean much"
+    assert not (out / "results.parquet").exists()
+    with pytest.raises(StudyError, match="pass --resume"):
+        run_study(study, out, progress=False)
+    s = run_study(study, out, resume=True, progress=False)
+    assert s.chunks_run == left and s.chunks_resumed == 64 - left
+    a = pd.read_parquet(tmp_path / "ref" / "results.parquet")
+    b = pd.read_parquet(out / "results.parquet")
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    assert ref.samples == s.samples
+
+
+def test_resume_refuses_another_study(tmp_path):
+    run_study(study_file(tmp_path), tmp_path / "out", progress=False)
+    other = study_file(tmp_path, tilt_upper=35.0, name="other.toml")
+    with pytest.raises(StudyError, match="another study file or other rigs"):
+        run_study(other, tmp_path / "out", resume=True, progress=False)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_single_process_result(tmp_path):
+    study = study_file(tmp_path, sampler="sobol", chunk=32)
+    run_study(study, tmp_path / "one", progress=False)
+    s = run_study(study, tmp_path / "dask", workers=2, progress=False)
+    assert s.engine.startswith("dask (2 workers")
+    a = pd.read_parquet(tmp_path / "one" / "results.parquet")
+    b = pd.read_parquet(tmp_path / "dask" / "results.parquet")
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+def test_chunks_sharded_over_two_devices_give_the_one_device_result(tmp_path):
+    study = study_file(tmp_path, sampler="sobol", chunk=64)
+    run_study(study, tmp_path / "one", progress=False)
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    code = (
+        "import jax, sys; from wdopt.sweep.runner import run_study; "
+        "assert len(jax.devices()) == 2; "
+        f"run_study({str(study)!r}, {str(tmp_path / 'two')!r}, progress=False)"
+    )
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, cwd=tmp_path)
+    a = pd.read_parquet(tmp_path / "one" / "results.parquet")
+    b = pd.read_parquet(tmp_path / "two" / "results.parquet")
+    pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-13)
+
+
+def test_cli_runs_shows_and_rejects_bad_studies(tmp_path, capsys):
+    study = study_file(tmp_path)
+    assert main(["sweep", str(study), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    assert "10 samples on local" in capsys.readouterr().out
+    assert main(["sweep", "show", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "gsd_top" in out and "status: ok 10" in out
+    assert (tmp_path / "o" / "plots" / "gsd_top.png").stat().st_size > 5000
+    bad = tmp_path / "bad.toml"
+    bad.write_text(study.read_text().replace("points = 5", "points = -1"))
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "points must be a whole number >= 1, got -1" in err
+    xiong = tmp_path / "x.toml"
+    text = study.read_text().replace(str(LI), str(XIONG))
+    xiong.write_text(text.replace('model = "footprint_nearest_ahead_m"', 'model = "loop_length_m"'))
+    assert main(["sweep", str(xiong), "--out", str(tmp_path / "x")]) == 2
+    assert "needs a [blade] section" in capsys.readouterr().err
+    assert main(["sweep", "show", str(tmp_path / "nothing")]) == 2
+
+
+def test_sensitivity_of_a_study_both_ways(tmp_path):
+    extra = '[sensitivity]\noutputs = ["gsd_top"]\nsobol_base = 128\ndgsm = 128\n'
+    run_study(
+        study_file(tmp_path, sampler="sobol", chunk=64, extra=extra), tmp_path / "o", progress=False
+    )
+    rep = json.loads((tmp_path / "o" / "sensitivity.json").read_text())
+    gsd = rep["rigs"]["li2015_intrarow"]["outputs"]["gsd_top"]
+    assert rep["rigs"]["li2015_intrarow"]["variables"] == [
+        "camera.tilt_deg",
+        "camera.mount_height_m",
+    ]
+    # The image top's GSD over tilt 10-30 deg and height 1.5-2 m: both matter, tilt more (the
+    # GSD grows with the range, which tilt changes by more than height here), and the DGSM
+    # bound holds over each total index.
+    st, bound = np.array(gsd["ST"]), np.array(gsd["dgsm_nu_scaled"])
+    assert np.all(st > 0.02) and st[0] > st[1]
+    assert np.all(bound >= st - np.array(gsd["ST_conf"]))
+    for kind in ("sobol", "dgsm"):
+        assert (tmp_path / "o" / "sensitivity" / f"li2015_intrarow_gsd_top_{kind}.png").is_file()
