@@ -37,6 +37,24 @@ def _pass_samples(rotor: TineRotor, x_lo: Array, x_hi: Array, samples: int) -> A
     return tine_tip_positions(rotor, t).reshape(-1, 2)
 
 
+def _soft_min_distance(points: Array, tips: Array, softness: Array) -> Array:
+    """Return -softness log sum_k exp(-|tip_k - q| / softness) for each point q, (Q,), metres.
+
+    The same value as ``-softness * logsumexp(-safe_norm(tips - q) / softness)`` per point, written
+    as one broadcast (Q, K) block instead of a vmap over points, with the shift by the nearest
+    distance outside the gradient (the value does not depend on it): XLA fuses it into a few
+    passes over the block, 3x faster than the vmapped form forward and 2x with the gradient
+    (benchmarks/bench_tine_design.py). Distances use the double-where square root of
+    :func:`wdopt.models._trochoid.safe_sqrt`, so a tip exactly on a point has a zero gradient.
+    """
+    dx = points[:, None, 0] - tips[None, :, 0]
+    dy = points[:, None, 1] - tips[None, :, 1]
+    d = tr.safe_sqrt(dx * dx + dy * dy)
+    nearest = jax.lax.stop_gradient(jnp.min(d, axis=1))
+    total = jnp.sum(jnp.exp((nearest[:, None] - d) / softness), axis=1)
+    return nearest - softness * jnp.log(total)
+
+
 def stem_clearance_smooth_m(
     rotor: TineRotor,
     stem_xy_m: ArrayLike,
@@ -66,8 +84,7 @@ def stem_clearance_smooth_m(
 
     def one(c: Array) -> Array:
         tips = _pass_samples(rotor, c[0], c[0], samples)
-        d = tr.safe_norm(tips - c)
-        return -soft * jax.nn.logsumexp(-d / soft)
+        return _soft_min_distance(c[None, :], tips, soft)[0]
 
     d = jax.vmap(one)(flat).reshape(stems.shape[:-1])
     return d - stem_radius_m - 0.5 * jnp.asarray(rotor.tine_width_m)
@@ -115,11 +132,7 @@ def swept_band_fraction_smooth(
     w = jnp.asarray(rotor.tine_width_m)
     soft = jnp.asarray(softness_m)
 
-    def swept(point: Array) -> Array:
-        d = -soft * jax.nn.logsumexp(-tr.safe_norm(tips - point) / soft)
-        return jax.nn.sigmoid((0.5 * w - d) / sharpness_m)
-
-    s = jax.vmap(swept)(q)
+    s = jax.nn.sigmoid((0.5 * w - _soft_min_distance(q, tips, soft)) / sharpness_m)
     in_band = jnp.ones_like(s)
     for px in (x0, x1):
         gap = tr.safe_norm(q - jnp.stack([px, jnp.zeros_like(px)]))
