@@ -39,7 +39,9 @@ def test_block_soft_min_is_the_vmapped_logsumexp_in_value_and_gradient():
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-15)
 
     def total(fn):
-        return jax.grad(lambda t, s: jnp.sum(jnp.sin(40.0 * fn(points, t, s))), argnums=(0, 1))
+        return jax.jit(
+            jax.grad(lambda t, s: jnp.sum(jnp.sin(40.0 * fn(points, t, s))), argnums=(0, 1))
+        )
 
     (ga, sa), (gb, sb) = total(_soft_min_distance)(tips, soft), total(vmapped)(tips, soft)
     assert np.all(np.isfinite(ga))
