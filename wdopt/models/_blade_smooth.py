@@ -43,7 +43,7 @@ def _soft_min_distance(points: Array, tips: Array, softness: Array) -> Array:
     The same value as ``-softness * logsumexp(-safe_norm(tips - q) / softness)`` per point, written
     as one broadcast (Q, K) block instead of a vmap over points, with the shift by the nearest
     distance outside the gradient (the value does not depend on it): XLA fuses it into a few
-    passes over the block, 3x faster than the vmapped form forward and 2x with the gradient
+    passes over the block, 4-6x faster than the vmapped form forward and 2-4x with the gradient
     (benchmarks/bench_tine_design.py). Distances use the double-where square root of
     :func:`wdopt.models._trochoid.safe_sqrt`, so a tip exactly on a point has a zero gradient.
     """
