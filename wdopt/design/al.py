@@ -331,48 +331,96 @@ def _solution(
     )
 
 
+# Chunk capacity of solve_batch: one compiled program serves every batch size (smaller batches
+# leave the tail unused, larger ones run in chunks of it).
+BATCH_CHUNK = 256
+
+
 def solve_batch(
     c: Compiled,
     params: Mapping[str, np.ndarray],
     *,
     x0_si: np.ndarray | None = None,
     settings: ALSettings | None = None,
+    chunk: int = BATCH_CHUNK,
+    exact: bool = False,
 ) -> dict[str, np.ndarray]:
-    """Solve the problem for a batch of parameter values in one compiled, vmapped call.
+    """Solve the problem for a batch of parameter values, each member with its own iterations.
+
+    One compiled program per (problem, settings, chunk) solves up to ``chunk`` members in a
+    loop of single solves (see :mod:`wdopt.design._batch`: no member waits for the slowest, and
+    each runs the single :func:`solve`'s iterations from the same start); any batch size B >= 1
+    reuses it, in chunks of ``chunk``, so memory is flat in B beyond one chunk.
+
+    The chunk program's rounding is not bit-for-bit that of the single solve's program (XLA
+    compiles the solve inside a loop), so where the optimum is flat (an interior minimum, x
+    fixed to about sqrt(opt_tol)) x may differ from :func:`solve`'s by ~1e-8 relative. A
+    member's result does not depend on its chunk, its position or B. ``exact=True`` calls
+    :func:`solve`'s own compiled program once per member instead (bit-identical to it, no
+    compile of its own, 10-20 % slower per solve).
 
     Args:
         c: the compiled problem.
         params: parameter name -> (B,) values (others keep the problem's values).
-        x0_si: common start (default: the rig's design).
+        x0_si: start, (n,) common to all or (B, n) per member (default: the rig's design).
         settings: solver settings.
+        chunk: members per compiled call (the padded length; a new value compiles once more).
+        exact: solve member by member with :func:`solve`'s compiled program.
 
     Returns:
-        ``x`` (B, n) SI, ``objective`` (B,), ``status`` (B,) codes into STATUS, ``outer`` (B,).
+        ``x`` (B, n) SI, ``objective`` (B,), ``status`` (B,) codes into STATUS, ``outer`` (B,)
+        outer iterations, ``inner_steps`` (B,) BFGS steps in all, ``violation`` (B,) the scaled
+        constraint violation at the end.
+
+    Raises:
+        ValueError: for unknown parameters, batches of different or zero length, a start of the
+            wrong shape, or ``chunk`` < 1.
     """
+    from wdopt.design import _batch
     from wdopt.design.problem import initial_values_si
 
+    if chunk < 1:
+        raise ValueError(f"solve_batch: chunk = {chunk} members; must be >= 1")
     settings = settings or ALSettings()
-    sizes = {np.shape(v)[0] for v in params.values()}
-    if len(sizes) != 1:
-        raise ValueError(f"solve_batch: parameter batches differ in length: {sorted(sizes)}")
-    base = c.params()
-    batched = {
-        k: jnp.asarray(params.get(k, np.full(next(iter(sizes)), float(v))), float)
-        for k, v in base.items()
-    }
     x0 = initial_values_si(c.problem.rig, c.resolved) if x0_si is None else np.asarray(x0_si)
-    x0j = jnp.asarray(x0, float)
-    core, _ = _compiled_core(
-        c,
-        (settings, "batch", next(iter(sizes))),
-        lambda: jax.vmap(make_core(c, settings), in_axes=(None, 0)),
-        x0j,
-        batched,
-    )
-    out = jax.block_until_ready(core(x0j, batched))
+    b, values, x0s = _batch.batch_inputs(c.params(), params, x0, "solve_batch")
+    if exact:
+        one = {k: jnp.asarray(v[0]) for k, v in values.items()}
+        single, _ = _compiled_core(
+            c, (settings,), lambda: make_core(c, settings), jnp.asarray(x0s[0]), one
+        )
+        out = _batch.run_singles(single, b, values, x0s)
+    else:
+        out = _chunked(c, settings, chunk, b, values, x0s)
     return {
-        "x": np.asarray(out["x"]),
-        "objective": c.sign * np.asarray(out["f"]),
-        "status": np.asarray(out["status"]),
-        "outer": np.asarray(out["outer"]),
+        "x": out["x"],
+        "objective": c.sign * out["f"],
+        "status": out["status"],
+        "outer": out["outer"],
+        "inner_steps": out["steps"],
+        "violation": out["viol"],
     }
+
+
+def _chunked(
+    c: Compiled,
+    settings: ALSettings,
+    chunk: int,
+    b: int,
+    values: Mapping[str, np.ndarray],
+    x0s: np.ndarray,
+) -> dict[str, np.ndarray]:
+    from wdopt.design import _batch
+
+    args = (
+        jnp.zeros((chunk, x0s.shape[1])),
+        {k: jnp.zeros(chunk) for k in values},
+        jnp.asarray(chunk),
+    )
+    exe, _ = _compiled_core(
+        c,
+        (settings, "chunk", chunk),
+        lambda: _batch.chunked_core(make_core(c, settings), chunk),
+        *args,
+    )
+    return _batch.run_chunks(exe, chunk, b, values, x0s)
