@@ -2,7 +2,7 @@
 
 For each seed problem (rigs/*.problems.toml, discrete choice fixed at the optimum's): the first
 call's compile time, then the median of repeated AL solves (the target is <= 50 ms) and of IPOPT
-solves (jitted JAX callbacks). Then 1,000 solves with different requirements, as one vmapped call
+solves (jitted JAX callbacks). Then 1,000 solves with different requirements, as one batched call
 (``al.solve_batch``) and as a loop of compiled single solves, per-solve time both ways:
 
 * Li camera tilt over the largest plant spacing 0.30-0.60 m (the plants-in-view requirement);
@@ -82,12 +82,12 @@ def main() -> None:
         ("li2015_intrarow", "camera_tilt", "plant_spacing_max_m", (0.30, 0.60)),
         ("xiong2017_laser", "gimbal_height", "resolution_max_m", (0.50e-3, 0.80e-3)),
     )
-    print(f"\n{args.batch} solves over a requirement: per-solve ms (vmap batch vs loop)")
+    print(f"\n{args.batch} solves over a requirement: per-solve ms (solve_batch vs loop)")
     for rig_name, problem, name, (lo, hi) in batches:
         c = compiled(rig_name, problem, {})
         values = np.linspace(lo, hi, args.batch)
         t0 = time.perf_counter()
-        al.solve_batch(c, {name: values})  # compiles the vmapped core for this batch size
+        al.solve_batch(c, {name: values})  # compiles the chunk program (once, any batch size)
         compile_s = time.perf_counter() - t0
         t0 = time.perf_counter()
         out = al.solve_batch(c, {name: values})
@@ -100,7 +100,8 @@ def main() -> None:
             float(np.max(np.abs(out["x"][i] - s.x_si) / np.abs(s.x_si))) for i, s in enumerate(loop)
         )
         print(
-            f"{rig_name + '/' + problem:<32} over {name}: vmap {1e3 * batch_s / args.batch:.3f} ms "
+            f"{rig_name + '/' + problem:<32} over {name}: "
+            f"batch {1e3 * batch_s / args.batch:.3f} ms "
             f"(first call {compile_s:.1f} s), loop {1e3 * loop_s / args.batch:.3f} ms; "
             f"converged {int(np.sum(out['status'] == 0))}/{args.batch}; max rel diff {agree:.1e}"
         )
