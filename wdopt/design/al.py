@@ -349,7 +349,7 @@ def solve_batch(
 
     One compiled program per (problem, settings, chunk) solves up to ``chunk`` members in a
     loop of single solves (see :mod:`wdopt.design._batch`: no member waits for the slowest, and
-    each runs the single :func:`solve`'s iterations from the same start); any batch size B >= 1
+    each runs its own iterations, as :func:`solve` from the same start); any batch size B >= 1
     reuses it, in chunks of ``chunk``, so memory is flat in B beyond one chunk.
 
     The chunk program's rounding is not bit-for-bit that of the single solve's program (XLA
