@@ -308,3 +308,19 @@ def test_undistort_holds_where_the_distortion_jacobian_is_singular():
     xy_ok = jnp.array([0.1, -0.05])
     back = cm.undistort_normalized(cam, cm.distort_normalized(cam, xy_ok))
     np.testing.assert_allclose(back, xy_ok, rtol=0, atol=1e-12)
+
+
+def test_rotation_entries_equal_the_product_of_elementary_rotations():
+    def rz(a):
+        c, s = math.cos(a), math.sin(a)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def ry(a):
+        c, s = math.cos(a), math.sin(a)
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+    for yaw, tilt, roll in [(-0.08, 0.35, 0.04), (1.1, -0.7, 2.5), (0.0, 0.0, 0.0)]:
+        cam = general_cam(yaw_rad=yaw, tilt_rad=tilt, roll_rad=roll)
+        want = rz(yaw) @ ry(-tilt) @ cm._MACHINE_FROM_CAMERA_NADIR @ rz(roll)
+        np.testing.assert_allclose(np.asarray(cm.machine_from_camera_rotation(cam)), want,
+                                   atol=1e-15)  # fmt: skip

@@ -26,6 +26,7 @@ from wdopt.models.gimbal import (
     pointing_error_m,
     quantize_angles,
     resolution_map,
+    worst_ground_resolution_m,
 )
 
 MODELS = ("exact", "separable")
@@ -347,3 +348,23 @@ def test_check_gimbal_rejects_bad_fields(change, message):
     g = xiong2017_gimbal(**change)
     with pytest.raises(ValueError, match=message):
         check_gimbal(g)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {},  # the paper's: centred, |dx| < h, the corners are the worst
+        {"height_m": 0.08, "x_m": 0.02, "y_m": 0.05},  # |dx| > h: along_x peaks at dy = 0
+        {"y_m": 0.4},  # the gimbal beside its reach
+    ],
+)
+def test_worst_resolution_is_the_supremum_of_a_dense_map(changes):
+    g = xiong2017_gimbal(**changes)
+    for model, smooth in (("separable", False), ("separable", True), ("exact", True)):
+        worst = np.asarray(worst_ground_resolution_m(g, model=model, smooth=smooth))
+        dense, _ = resolution_map(g, nx=201, ny=201, model=model, smooth=smooth)
+        dense_max = np.asarray(dense).reshape(-1, 2).max(axis=0)
+        assert np.all(worst >= dense_max * (1 - 1e-12)), (changes, model, smooth)
+        np.testing.assert_allclose(worst, dense_max, rtol=1e-3)  # the map's spacing
+    with pytest.raises(ValueError, match="exact model's eqn 1 cell"):
+        worst_ground_resolution_m(g, model="exact", smooth=False)

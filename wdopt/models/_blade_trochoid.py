@@ -81,9 +81,10 @@ def self_intersection_half_angle_rad(tool: RotatingTool) -> Array:
     A loop crosses itself at two tine angles with equal x and y. Equal y = a + R cos(theta) within
     one loop means theta = pi - phi and pi + phi (the path is mirror-symmetric about theta = pi),
     and equal x means R (lambda (pi - phi) + sin phi) = R (lambda (pi + phi) - sin phi), i.e.
-    sin(phi*) = lambda phi* with phi* in (arccos(lambda), pi]. Solved with optimistix bisection and
-    differentiated by its implicit adjoint, d phi* / d lambda = phi* / (cos phi* - lambda). NaN also
-    flags a failed solve (not expected: the bracket always holds the root).
+    sin(phi*) = lambda phi* with phi* in (arccos(lambda), pi]. Solved by safeguarded Newton steps
+    (``_trochoid.solve_loop_half_angle``) and differentiated implicitly, d phi* / d lambda =
+    phi* / (cos phi* - lambda). NaN also flags a failed solve (not expected: the bracket always
+    holds the root).
     """
     lam = jnp.asarray(speed_ratio(tool))
     loop = lam < 1.0

@@ -13,7 +13,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 from jax import Array
 from jax.typing import ArrayLike
 
@@ -120,31 +119,43 @@ def golden_minimise(f: Callable[[Array], Array], lo: Array, hi: Array, iters: in
     return jnp.where(fc < fd, c, d)
 
 
-def _half_angle_residual(phi: Array, lam: Array) -> Array:
-    return jnp.sin(phi) - lam * phi
+_HALF_ANGLE_NEWTON_STEPS = 6
 
 
 def solve_loop_half_angle(lam: Array) -> tuple[Array, Array]:
     """Solve sin(phi) = lambda phi on [arccos(lambda), pi] for a scalar lambda in [0, 1).
 
-    Returns (phi, ok) with ok the optimistix success flag.
+    Returns (phi, ok), ok where phi is finite. g(phi) = sin(phi) - lambda phi rises on
+    (0, arccos(lambda)) and falls, concave, after it, so the bracket holds exactly one root and
+    Newton steps clipped to the bracket converge to it. The start sqrt(6 (1 - lambda)) is the root
+    of the cubic series (exact as lambda -> 1); from there five steps reach the float64 rounding
+    of g over lambda in [0, 1) and six are taken. This replaced an optimistix bisection (about 50
+    steps to 8 eps, 20x slower under vmap, ``benchmarks/bench_sweep_models.py``). As lambda -> 1
+    the root is a near-double one and phi is known only to about sqrt(eps / (1 - lambda)), by any
+    method. Gradient by the implicit function theorem, d phi / d lambda = phi / (cos phi - lambda).
     """
-    eps = float(jnp.finfo(jnp.result_type(lam, float)).eps)
-    # g(phi) = sin(phi) - lambda phi rises on (0, arccos(lambda)) and falls after it, so the bracket
-    # [arccos(lambda), pi] holds exactly one root with g(lower) > 0 >= g(upper): flip=True (which
-    # also skips the bracket check that "detect" would raise from inside jit).
-    lower = jax.lax.stop_gradient(jnp.arccos(lam))
+    sg = jax.lax.stop_gradient
+    lam = jnp.asarray(lam, dtype=jnp.result_type(lam, float))
+    lam_c = sg(lam)
+    lower = jnp.arccos(lam_c)
     upper = jnp.asarray(jnp.pi, lower.dtype)
-    sol: optx.Solution = optx.root_find(
-        _half_angle_residual,
-        optx.Bisection(rtol=8 * eps, atol=8 * eps, flip=True),  # type: ignore[call-arg]
-        0.5 * (lower + upper),
-        args=lam,
-        options={"lower": lower, "upper": upper},
-        throw=False,
-        max_steps=256,
-    )  # ImplicitAdjoint: d phi / d lambda = phi / (cos phi - lambda), implicit function theorem
-    return sol.value, jnp.asarray(sol.result == optx.RESULTS.successful)
+
+    def newton(_: int, phi: Array) -> Array:
+        g = jnp.sin(phi) - lam_c * phi
+        slope = jnp.cos(phi) - lam_c
+        falls = slope < 0.0  # false only at phi = arccos(lambda) itself
+        step = jnp.where(falls, g / jnp.where(falls, slope, -1.0), 0.0)
+        return jnp.clip(phi - step, lower, upper)
+
+    start = jnp.clip(jnp.sqrt(6.0 * (1.0 - lam_c)), lower, upper)
+    # Unrolled: XLA fuses the steps into one elementwise kernel (a loop makes a pass each).
+    phi = sg(jax.lax.fori_loop(0, _HALF_ANGLE_NEWTON_STEPS, newton, start, unroll=True))
+    slope = sg(jnp.cos(phi) - lam)
+    falls = slope < 0.0
+    # One more Newton step with lambda live: its value is phi (g(phi) ~ 0), its derivative the
+    # implicit one, -(dg/dlambda) / (dg/dphi).
+    phi = phi - jnp.where(falls, (jnp.sin(phi) - lam * phi) / jnp.where(falls, slope, -1.0), 0.0)
+    return phi, jnp.isfinite(phi)
 
 
 def min_distance_to_tips(

@@ -63,30 +63,6 @@ class PinholeCamera(eqx.Module):
     image_height_px: int = eqx.field(static=True, default=480)
 
 
-def _rot_x(a: ArrayLike) -> Array:
-    c, s = jnp.cos(a), jnp.sin(a)
-    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
-    return jnp.stack(
-        [jnp.stack([one, zero, zero]), jnp.stack([zero, c, -s]), jnp.stack([zero, s, c])]
-    )
-
-
-def _rot_y(a: ArrayLike) -> Array:
-    c, s = jnp.cos(a), jnp.sin(a)
-    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
-    return jnp.stack(
-        [jnp.stack([c, zero, s]), jnp.stack([zero, one, zero]), jnp.stack([-s, zero, c])]
-    )
-
-
-def _rot_z(a: ArrayLike) -> Array:
-    c, s = jnp.cos(a), jnp.sin(a)
-    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
-    return jnp.stack(
-        [jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]), jnp.stack([zero, zero, one])]
-    )
-
-
 # Columns are the camera axes in the machine frame for a camera looking straight down, image top
 # forward: camera x = machine -y (right), camera y = machine -x (back), camera z = machine -z
 # (down).
@@ -98,13 +74,32 @@ def machine_from_camera_rotation(cam: PinholeCamera) -> Array:
 
     The composition is yaw about machine z, then the forward tilt (a rotation about machine y by
     -tilt, which turns the optical axis from straight down towards +x), then the nadir mounting,
-    then roll about the optical axis.
+    then roll about the optical axis: R = R_z(yaw) R_y(-tilt) N R_z(roll), N the nadir mounting.
+
+    The product is written out entry by entry rather than as three 3x3 matmuls: under ``vmap`` a
+    batch of tiny matmuls runs about 10x slower on XLA's CPU backend than the same arithmetic
+    on whole arrays (``benchmarks/bench_sweep_models.py``); tests/models/test_camera.py checks
+    the entries against the matrix product.
     """
-    return (
-        _rot_z(cam.yaw_rad)
-        @ _rot_y(-jnp.asarray(cam.tilt_rad))
-        @ jnp.asarray(_MACHINE_FROM_CAMERA_NADIR, dtype=jnp.result_type(cam.tilt_rad, float))
-        @ _rot_z(cam.roll_rad)
+    dtype = jnp.result_type(cam.tilt_rad, cam.yaw_rad, cam.roll_rad, float)
+    cy, sy = jnp.cos(cam.yaw_rad), jnp.sin(cam.yaw_rad)
+    ct, st = jnp.cos(cam.tilt_rad), jnp.sin(cam.tilt_rad)
+    cr, sr = jnp.cos(cam.roll_rad), jnp.sin(cam.roll_rad)
+    zero = jnp.zeros_like(ct)
+    # B = R_z(yaw) R_y(-tilt) N, rows; then R = B R_z(roll) mixes B's first two columns.
+    b = ((sy, -cy * ct, cy * st), (-cy, -sy * ct, sy * st), (zero, -st, -ct))
+    rows = [
+        jnp.stack(jnp.broadcast_arrays(b0 * cr + b1 * sr, b1 * cr - b0 * sr, b2))
+        for b0, b1, b2 in b
+    ]
+    return jnp.stack(rows).astype(dtype)
+
+
+def _apply_rotation(r: Array, v: Array) -> Array:
+    """Return r @ v for vectors v (..., 3) as sums of products (machine_from_camera_rotation)."""
+    return jnp.stack(
+        [r[i, 0] * v[..., 0] + r[i, 1] * v[..., 1] + r[i, 2] * v[..., 2] for i in range(3)],
+        axis=-1,
     )
 
 
@@ -196,7 +191,7 @@ def camera_from_machine(cam: PinholeCamera, points_in_machine: ArrayLike) -> Arr
     """Transform points (..., 3) from the machine frame into the camera frame."""
     r = machine_from_camera_rotation(cam)
     rel = jnp.asarray(points_in_machine) - camera_centre_in_machine(cam)
-    return rel @ r  # row-vector form of R^T (p - C)
+    return _apply_rotation(r.T, rel)  # R^T (p - C)
 
 
 def project_to_image(cam: PinholeCamera, points_in_machine: ArrayLike) -> Array:
@@ -233,7 +228,7 @@ def pixel_rays_in_machine(cam: PinholeCamera, pixels: ArrayLike) -> Array:
     yd = (uv[..., 1] - cam.cy_px) / cam.fy_px
     xy = undistort_normalized(cam, jnp.stack([xd, yd], axis=-1))
     ray_c = jnp.concatenate([xy, jnp.ones_like(xy[..., :1])], axis=-1)
-    return ray_c @ machine_from_camera_rotation(cam).T
+    return _apply_rotation(machine_from_camera_rotation(cam), ray_c)
 
 
 def is_ground_visible(cam: PinholeCamera, pixels: ArrayLike) -> Array:
@@ -285,7 +280,7 @@ def ground_sampling_distance(cam: PinholeCamera, pixels: ArrayLike) -> Array:
     uv = jnp.asarray(pixels)
     flat = uv.reshape(-1, 2)
     jac = jax.vmap(jax.jacfwd(lambda p: image_to_ground(cam, p)))(flat)  # (n, 2 ground, 2 pixel)
-    gsd = jnp.linalg.norm(jac, axis=-2)
+    gsd = jnp.sqrt(jac[..., 0, :] ** 2 + jac[..., 1, :] ** 2)  # column norms, fused
     return gsd.reshape(uv.shape)
 
 

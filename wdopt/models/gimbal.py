@@ -234,6 +234,53 @@ def resolution_map(
     return fn(g, points, model=model), points
 
 
+def worst_ground_resolution_m(g: Gimbal, *, model: Model = "exact", smooth: bool = False) -> Array:
+    """Return the largest ground resolution [along_x, along_y] (2,), metres, over the whole reach.
+
+    The supremum over the reach rectangle, from a few candidate points instead of a map:
+
+    * separable, eqn 1 cells or smooth: along_x depends on theta = atan2(dx, h) alone and grows
+      with |theta| (the cell of step k is h (tan((k + 1) Delta) - tan(k Delta)), which grows with
+      |k + 1/2|), along_y likewise on alpha alone, so the maxima are at the reach's x and y edges;
+    * exact, smooth: along_x = Delta (h^2 + dx^2 + dy^2) / sqrt(h^2 + dy^2) grows with |dx| and,
+      as a function of dy^2, falls then rises (its slope has the sign of h^2 + dy^2 - dx^2), so its
+      maximum over a dy interval is at an end of the dy^2 range: a y edge, or dy = 0 when the
+      reach spans the gimbal's y; along_y = (Delta / h) sqrt((h^2 + dy^2)^2 + dx^2 dy^2) grows
+      with |dx| and |dy|: a corner.
+
+    So two candidate points suffice: for the separable model the corners (x_min, y_min) and
+    (x_max, y_max), which hold both x edges and both y edges; for the exact model the x edge
+    farthest from the gimbal at the y edge farthest from it and at the gimbal's y clipped into the
+    reach. A :func:`resolution_map` grid holds the corners, so its maximum equals this one unless
+    the exact model's dy = 0 point is the worst (|dx| > h at the far x edge) and falls between
+    grid lines (then this is the larger, and the true worst). The exact model's eqn 1 cell (a
+    bounding box) has no such monotonicity; it raises ValueError: use :func:`resolution_map`.
+
+    Args:
+        g: the gimbal.
+        model: kinematic model.
+        smooth: use :func:`ground_resolution_smooth_m` instead of eqn 1's cells.
+    """
+    _check_model(model)
+    if model == "exact" and not smooth:
+        raise ValueError(
+            "worst_ground_resolution_m: the exact model's eqn 1 cell has no closed-form worst "
+            "point; use smooth=True or resolution_map"
+        )
+    x_lo, x_hi, y_lo, y_hi = jnp.broadcast_arrays(
+        g.reach_x_min_m, g.reach_x_max_m, g.reach_y_min_m, g.reach_y_max_m
+    )
+    if model == "separable":
+        xs, ys = jnp.stack([x_lo, x_hi]), jnp.stack([y_lo, y_hi])
+    else:
+        x_far = jnp.where(jnp.abs(x_lo - g.x_m) >= jnp.abs(x_hi - g.x_m), x_lo, x_hi)
+        y_far = jnp.where(jnp.abs(y_lo - g.y_m) >= jnp.abs(y_hi - g.y_m), y_lo, y_hi)
+        xs, ys = jnp.stack([x_far, x_far]), jnp.stack([y_far, jnp.clip(g.y_m, y_lo, y_hi)])
+    fn = ground_resolution_smooth_m if smooth else ground_resolution_m
+    first, second = (fn(g, jnp.stack([xs[i], ys[i]], axis=-1), model=model) for i in range(2))
+    return jnp.maximum(first, second)  # not a max over a stacked axis: that fuses worse
+
+
 def pointing_error_m(
     g: Gimbal,
     points_on_ground: ArrayLike,
