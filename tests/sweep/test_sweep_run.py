@@ -237,3 +237,62 @@ def test_sensitivity_of_a_study_both_ways(tmp_path):
     assert np.all(bound >= st - np.array(gsd["ST_conf"]))
     for kind in ("sobol", "dgsm"):
         assert (tmp_path / "o" / "sensitivity" / f"li2015_intrarow_gsd_top_{kind}.png").is_file()
+
+
+@pytest.mark.slow
+def test_design_report_and_trial_outputs(tmp_path):
+    # Design optima, one batched AL solve per sample: the gimbal height that meets each worst
+    # ground resolution. A 0.4 mm requirement puts the optimum near the 150 mm bound, where the
+    # solve may stop without converging: its status says so and the study goes on.
+    (tmp_path / "d.toml").write_text(f"""
+[study]
+rig = "{XIONG}"
+[[variable]]
+path = "params.resolution_max_mm"
+values = [0.5, 0.6, 0.8]
+[[output]]
+name = "h_opt_mm"
+design = "gimbal_height"
+value = "gimbals.0.height_mm"
+[[output]]
+name = "solver"
+design = "gimbal_height"
+value = "status"
+[[output]]
+name = "res_x_m"
+report = "gimbal.ground_resolution_m.max.0"
+""")
+    run_study(tmp_path / "d.toml", tmp_path / "d", progress=False)
+    ds = xr.open_zarr(tmp_path / "d" / "results.zarr", consolidated=False)
+    assert ds["solver"].values.tolist() == [0, 0, 0] and ds["status"].values.tolist() == [0, 0, 0]
+    h = ds["h_opt_mm"].values
+    assert np.all(np.diff(h) > 0)
+    for h_mm, req_mm in zip(h, (0.5, 0.6, 0.8), strict=True):  # the constraint is active
+        rig = load(XIONG)
+        for i in ("0", "1"):  # the registered function takes the worst over both gimbals
+            rig = replace_path(rig, ["gimbals", i, "height_mm"], float(h_mm))
+        worst = max(float(sweep_function(f"gimbal_resolution_max_{a}_m").fn(rig)) for a in "xy")
+        # Met and active: the problem bounds the smooth (larger) form of the worst cell, the
+        # registered function is the exact worst, within 3 % of it.
+        assert 0.97 * req_mm * 1e-3 < worst <= req_mm * 1e-3
+    assert ds["res_x_m"].values.tolist() == [ds["res_x_m"].values[0]] * 3  # the rig's, unswept
+    # Trial outcomes, the mean over seeds: tray time grows with the laser's dwell per weed.
+    (tmp_path / "t.toml").write_text(f"""
+[study]
+rig = "{XIONG}"
+[[variable]]
+path = "laser.dwell_s"
+values = [0.3, 0.64]
+[[output]]
+trial = "tray_time_s"
+trials = 1
+[[output]]
+trial = "no_such_outcome"
+""")
+    s = run_study(tmp_path / "t.toml", tmp_path / "t", progress=False)
+    ds = xr.open_zarr(tmp_path / "t" / "results.zarr", consolidated=False)
+    tray = ds["tray_time_s"].values
+    assert 5.0 < tray[0] < tray[1] < 120.0
+    assert s.status_counts == {3: 2}  # the unknown outcome fails each sample, with its message
+    errors = (tmp_path / "t" / "errors.jsonl").read_text()
+    assert "trial outcome 'no_such_outcome' unknown" in errors

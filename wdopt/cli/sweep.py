@@ -32,7 +32,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"results: {s.results}")
     failed = sum(n for k, n in s.status_counts.items() if k != 0)
     if failed:
-        print(f"{failed} samples failed: see {out / 'errors.jsonl'} and the status column")
+        errors = out / "errors.jsonl"
+        where = f"{errors} and " if errors.is_file() else ""
+        print(f"{failed} samples failed: see {where}the status column")
     return 1 if failed else 0
 
 

@@ -4,8 +4,9 @@
   ``jit(vmap(...))`` of all of them per rig (and per value of any static rig field swept, such
   as ``blade.tine_count``), on chunks padded to the study's chunk size so every chunk runs the same
   program; where JAX has several devices the chunk is sharded across them.
-- ``design`` outputs: one batched augmented-Lagrangian solve per sample
-  (:func:`wdopt.design.al.solve_batch`); ``params.*`` variables are the problem's parameters.
+- ``design`` outputs: one augmented-Lagrangian solve per sample, batched
+  (:func:`wdopt.design.al.solve_batch`: a compiled loop of single solves, each member running its
+  own iterations); ``params.*`` variables are the problem's parameters.
   The problem's discrete choices are not enumerated: the rig's values hold (sweep them as
   variables).
 - ``report`` outputs (any rig-report quantity by its JSON path) and ``trial`` outputs (a field
@@ -238,7 +239,7 @@ class Evaluator:
                 outs = [o for o in self.designs if o.target == name]
                 try:
                     c = self._design_problem(name, key)
-                    xs = _pad(x[rows], self.chunk)
+                    xs = x[rows]  # solve_batch pads to its own chunk and skips the padding
                     params = {si: xs[:, i] * f for i, si, f in pcols}
                     if not params:  # static variables only: batch the first parameter as is
                         first, value = next(iter(c.problem.params.items()))
