@@ -117,3 +117,21 @@ def test_hash_follows_the_rig_file(tmp_path):
     h1 = load_study(write(tmp_path, text)).text_hash
     rig.write_text(LI.read_text() + "\n# changed\n")
     assert load_study(write(tmp_path, text)).text_hash != h1
+
+
+def test_linked_paths_take_one_value(tmp_path):
+    text = BASE.replace(
+        'path = "camera.mount_height_m"', 'path = ["camera.mount_height_m", "camera.fx_px"]'
+    )
+    s = load_study(write(tmp_path, text))
+    assert s.variables[1].targets == ("camera.mount_height_m", "camera.fx_px")
+    bad = BASE.replace(
+        'path = "camera.mount_height_m"', 'path = ["camera.mount_height_m", "params.x"]'
+    )
+    with pytest.raises(StudyError, match="only rig paths can be linked"):
+        load_study(write(tmp_path, bad))
+    twice = BASE.replace(
+        'path = "camera.mount_height_m"', 'path = ["camera.mount_height_m", "camera.tilt_deg"]'
+    )
+    with pytest.raises(StudyError, match="appears twice"):
+        load_study(write(tmp_path, twice))

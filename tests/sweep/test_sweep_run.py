@@ -296,3 +296,24 @@ trial = "no_such_outcome"
     assert s.status_counts == {3: 2}  # the unknown outcome fails each sample, with its message
     errors = (tmp_path / "t" / "errors.jsonl").read_text()
     assert "trial outcome 'no_such_outcome' unknown" in errors
+
+
+def test_linked_paths_move_both_gimbals(tmp_path):
+    (tmp_path / "g.toml").write_text(f"""
+[study]
+rig = "{XIONG}"
+[[variable]]
+path = ["gimbals.0.height_mm", "gimbals.1.height_mm"]
+values = [250.0, 400.0]
+[[output]]
+model = "gimbal_resolution_max_x_m"
+""")
+    run_study(tmp_path / "g.toml", tmp_path / "g", progress=False)
+    got = xr.open_zarr(tmp_path / "g" / "results.zarr", consolidated=False)
+    for h in (250.0, 400.0):
+        rig = load(XIONG)
+        for i in ("0", "1"):
+            rig = replace_path(rig, ["gimbals", i, "height_mm"], h)
+        want = float(sweep_function("gimbal_resolution_max_x_m").fn(rig))
+        value = got["gimbal_resolution_max_x_m"].sel({"gimbals.0.height_mm": h})
+        assert float(value) == pytest.approx(want, rel=1e-12)

@@ -48,22 +48,32 @@ def _static_paths(rig: Any, study: Study) -> set[str]:
     for v in study.variables:
         if v.domain != "rig":
             continue
-        try:
-            resolve_variable(rig, Variable(v.path, v.lower, max(v.upper, v.lower + 1.0)))
-        except ProblemError as exc:
-            if "discrete (static)" not in str(exc):
-                raise StudyError(f"{study.source}: [[variable]] {v.path!r}: {exc}") from None
+        kinds = set()
+        for q in v.targets:
+            try:
+                resolve_variable(rig, Variable(q, v.lower, max(v.upper, v.lower + 1.0)))
+                kinds.add("continuous")
+            except ProblemError as exc:
+                if "discrete (static)" not in str(exc):
+                    raise StudyError(f"{study.source}: [[variable]] {q!r}: {exc}") from None
+                kinds.add("static")
+        if len(kinds) > 1:
+            raise StudyError(f"{study.source}: [[variable]] {list(v.targets)} mixes static and "
+                             "continuous fields")  # fmt: skip
+        if "static" in kinds:
             static.add(v.path)
     return static
 
 
-def _with_values(rig: Any, paths: list[str], row: np.ndarray) -> Any:
-    """The rig with the given paths set (path units), static fields included."""
+def _with_values(rig: Any, study: Study, paths: list[str], row: np.ndarray) -> Any:
+    """The rig with the given variables set (path units, linked paths too), static included."""
     from wdopt.design.problems._builder import replace_path
 
+    targets = {v.path: v.targets for v in study.variables}
     for path, value in zip(paths, row, strict=True):
         whole = float(value).is_integer()
-        rig = replace_path(rig, path.split("."), int(value) if whole else float(value))
+        for q in targets[path]:
+            rig = replace_path(rig, q.split("."), int(value) if whole else float(value))
     return rig
 
 
@@ -109,7 +119,7 @@ class Evaluator:
 
     def _rig_for(self, key: tuple[float, ...]) -> Any:
         static = [p for p in self.paths if p in self.static]
-        return _with_values(self.rig, static, np.asarray(key)) if static else self.rig
+        return _with_values(self.rig, self.study, static, np.asarray(key)) if static else self.rig
 
     def _model_program(self, key: tuple[float, ...]) -> Callable[[np.ndarray], np.ndarray]:
         if key in self._model_fns:
@@ -121,9 +131,11 @@ class Evaluator:
 
         rig0 = self._rig_for(key)
         cols = [i for i in self.rig_cols if self.paths[i] not in self.static]
+        cols = [i for i in cols for _ in self.study.variables[i].targets]  # linked: same column
         resolved = tuple(
-            resolve_variable(rig0, Variable(v.path, v.lower, max(v.upper, v.lower + 1.0)))
-            for v in (self.study.variables[i] for i in cols)
+            resolve_variable(rig0, Variable(q, v.lower, max(v.upper, v.lower + 1.0)))
+            for v in dict.fromkeys(self.study.variables[i] for i in cols)
+            for q in v.targets
         )
         factors = jnp.asarray([rv.factor for rv in resolved])
         fns = [f.fn for f in self.functions]
@@ -272,7 +284,7 @@ class Evaluator:
         rig_paths = [self.paths[i] for i in self.rig_cols]
         for r, row in enumerate(x):
             try:
-                rig = _with_values(self.rig, rig_paths, row[self.rig_cols])
+                rig = _with_values(self.rig, self.study, rig_paths, row[self.rig_cols])
             except (KeyError, TypeError, ValueError) as exc:
                 out.status[r] = ERROR
                 out.errors.append(f"sample {self._where(row)}: rig: {exc}")

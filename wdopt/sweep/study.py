@@ -17,6 +17,11 @@ A study file is TOML::
     upper = 40.0
     points = 31                               # grid: evenly spaced, or values = [...]
 
+    [[variable]]                              # linked paths take the same value
+    path = ["gimbals.0.speed_deg_per_s", "gimbals.1.speed_deg_per_s"]
+    lower = 200.0
+    upper = 400.0
+
     [[variable]]
     path = "params.forward_speed_m_per_s"     # a design problem's parameter (design outputs)
     ...                                       # trial.<option>: a field-trial option (trial outputs)
@@ -70,6 +75,12 @@ class SweepVariable:
     lower: float
     upper: float
     values: tuple[float, ...] = ()
+    linked: tuple[str, ...] = ()  # further rig paths set to the same value (both gimbals' speed)
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        """Every rig path the variable sets: its own and the linked ones."""
+        return (self.path, *self.linked)
 
     @property
     def domain(self) -> str:
@@ -146,9 +157,21 @@ def _variable(where: str, raw: Any, sampler: str) -> SweepVariable:
     unknown = set(raw) - _VAR_KEYS
     if unknown:
         raise StudyError(f"{where}: unknown key(s) {sorted(unknown)}; known: {sorted(_VAR_KEYS)}")
-    path = raw.get("path")
-    if not isinstance(path, str) or not path or path.startswith(".") or path.endswith("."):
-        raise StudyError(f"{where}: path must be a dotted rig path string, got {path!r}")
+    raw_path = raw.get("path")
+    given: list[Any] = raw_path if isinstance(raw_path, list) and raw_path else [raw_path]
+    for q in given:
+        if not isinstance(q, str) or not q or q.startswith(".") or q.endswith("."):
+            raise StudyError(
+                f"{where}: path must be a dotted rig path string (or a list of them, set to the "
+                f"same value), got {raw_path!r}"
+            )
+    paths = [str(q) for q in given]
+    path = paths[0]
+    linked = tuple(paths[1:])
+    if linked and any(q.split(".", 1)[0] in ("params", "trial") for q in paths):
+        raise StudyError(f"{where}: only rig paths can be linked in one variable, got {paths}")
+    if len(set(paths)) != len(paths):
+        raise StudyError(f"{where}: a path appears twice in {paths}")
     where = f"{where} ({path})"
     values: tuple[float, ...] = ()
     if "values" in raw:
@@ -183,7 +206,7 @@ def _variable(where: str, raw: Any, sampler: str) -> SweepVariable:
             raise StudyError(f"{where}: points is for the grid sampler, not {sampler!r}")
         if sampler in ("lhs", "sobol") and not lower < upper:
             raise StudyError(f"{where}: the {sampler} sampler needs lower < upper")
-    return SweepVariable(path, lower, upper, values)
+    return SweepVariable(path, lower, upper, values, linked)
 
 
 def _linspace(lo: float, hi: float, n: int) -> list[float]:
@@ -318,9 +341,10 @@ def load_study(path: str | Path) -> Study:
     variables = tuple(
         _variable(f"{p}: [[variable]] {i}", v, sampler) for i, v in enumerate(raw_vars)
     )
+    every = [q for v in variables for q in v.targets]
+    if len(set(every)) != len(every):
+        raise StudyError(f"{p}: a variable path appears twice in {every}")
     paths = [v.path for v in variables]
-    if len(set(paths)) != len(paths):
-        raise StudyError(f"{p}: a variable path appears twice in {paths}")
     raw_outs = data.get("output")
     if not isinstance(raw_outs, list) or not raw_outs:
         raise StudyError(f"{p}: at least one [[output]] table is required")
