@@ -317,3 +317,49 @@ model = "gimbal_resolution_max_x_m"
         want = float(sweep_function("gimbal_resolution_max_x_m").fn(rig))
         value = got["gimbal_resolution_max_x_m"].sel({"gimbals.0.height_mm": h})
         assert float(value) == pytest.approx(want, rel=1e-12)
+
+
+def test_host_outputs_take_options_and_are_called_once_per_sample(tmp_path, monkeypatch):
+    from wdopt.sweep import host_functions as hf
+
+    calls = []
+
+    def treat_time(rig, opts):  # dwell x weeds: what a tray's lasing takes
+        calls.append(dict(opts))
+        return {"lasing_s": rig.laser.dwell_s * opts["weeds"], "weeds": float(opts["weeds"])}
+
+    monkeypatch.setitem(
+        hf.HOST_FUNCTIONS,
+        "treat_time",
+        hf.HostFunction("treat_time", treat_time, "laser", {"weeds": 1}, "test"),
+    )
+    (tmp_path / "h.toml").write_text(f"""
+[study]
+rig = "{XIONG}"
+[[variable]]
+path = "option.weeds"
+values = [10, 40]
+[[variable]]
+path = "laser.dwell_s"
+values = [0.5, 0.64]
+[[output]]
+name = "lasing_s"
+host = "treat_time"
+value = "lasing_s"
+[[output]]
+name = "weeds"
+host = "treat_time"
+value = "weeds"
+""")
+    run_study(tmp_path / "h.toml", tmp_path / "h", progress=False)
+    ds = xr.open_zarr(tmp_path / "h" / "results.zarr", consolidated=False)
+    assert np.allclose(ds["lasing_s"].values, [[5.0, 6.4], [20.0, 25.6]], rtol=1e-12)
+    assert len(calls) == 4  # two outputs, one call per sample
+    (tmp_path / "bad.toml").write_text(
+        (tmp_path / "h.toml").read_text().replace('value = "weeds"', 'value = "area"')
+    )
+    s = run_study(tmp_path / "bad.toml", tmp_path / "bad", progress=False)
+    assert s.status_counts == {3: 4}
+    assert (
+        "gives ['lasing_s', 'weeds'], not 'area'" in (tmp_path / "bad" / "errors.jsonl").read_text()
+    )

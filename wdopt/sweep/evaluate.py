@@ -95,7 +95,16 @@ class Evaluator:
         self.static = _static_paths(self.rig, study)
         self.models = [o for o in study.outputs if o.kind == "model"]
         self.designs = [o for o in study.outputs if o.kind == "design"]
-        self.hosts = [o for o in study.outputs if o.kind in ("report", "trial")]
+        self.hosts = [o for o in study.outputs if o.kind in ("report", "trial", "host")]
+        if any(o.kind == "host" for o in self.hosts):
+            from wdopt.sweep.host_functions import host_function
+
+            try:
+                for o in self.hosts:
+                    if o.kind == "host":
+                        host_function(o.target).check(self.rig)
+            except ValueError as exc:
+                raise StudyError(f"{study.source}: [[output]] host: {exc}") from None
         self._model_fns: dict[tuple[float, ...], Callable[[np.ndarray], np.ndarray]] = {}
         self._design: dict[tuple[str, tuple[float, ...]], Any] = {}
         if self.models:
@@ -293,7 +302,10 @@ class Evaluator:
                 si_name(v.key)[0]: float(row[i]) * si_name(v.key)[1]
                 for i, v in enumerate(self.study.variables) if v.domain == "trial"
             }  # fmt: skip
+            options = {v.key: float(row[i]) for i, v in enumerate(self.study.variables)
+                       if v.domain == "option"}  # fmt: skip
             report: dict[str, Any] | None = None
+            calls: dict[tuple[str, str], Any] = {}  # one call per function and options
             for o in self.hosts:
                 try:
                     if o.kind == "report":
@@ -302,8 +314,10 @@ class Evaluator:
 
                             report = rig_report(rig)
                         value = _report_value(report, o.target)
-                    else:
+                    elif o.kind == "trial":
                         value = _trial_value(rig, o, trial_opts)
+                    else:
+                        value = _host_value(rig, o, options, calls)
                 except Exception as exc:  # the sample fails, the study goes on
                     out.status[r] = ERROR
                     out.errors.append(f"{o.name} at {self._where(row)}: {exc}")
@@ -359,3 +373,26 @@ def _trial_value(rig: Any, o: Output, swept: dict[str, float]) -> float:
         values.append(run.outcome[o.target])
     finite = [v for v in values if math.isfinite(v)]
     return float(np.mean(finite)) if finite else math.nan
+
+
+def _host_value(
+    rig: Any, o: Output, swept: dict[str, float], calls: dict[tuple[str, str], Any]
+) -> float:
+    import json
+
+    from wdopt.sweep.host_functions import host_function
+
+    f = host_function(o.target)
+    opts = {**o.options, **swept}
+    key = (o.target, json.dumps(opts, sort_keys=True))
+    if key not in calls:
+        calls[key] = f.fn(rig, opts)
+    result = calls[key]
+    if isinstance(result, dict):
+        if o.value not in result:
+            raise StudyError(f"host function {o.target!r} gives {sorted(result)}, not "
+                             f"{o.value!r} (the output's value)")  # fmt: skip
+        return float(result[o.value])
+    if o.value:
+        raise StudyError(f"host function {o.target!r} gives one number; drop value={o.value!r}")
+    return float(result)

@@ -32,6 +32,9 @@ A study file is TOML::
     # or report = "blade.loop_length_m"       # a rig-report quantity by its JSON path
     # or design = "camera_tilt" + value = "objective" | "status" | "camera.tilt_deg"
     # or trial = "seedling_damage_rate" + trials = 3 (+ options = {...} TrialOptions, SI)
+    # or host = "xiong_route" + value = "time_s" (+ options = {...}): a registered host-side
+    #    function (wdopt.sweep.host_functions) of the rig and options; option.* variables sweep
+    #    its options
 
     [sensitivity]                             # optional: Sobol indices and DGSM of model outputs
     outputs = ["gsd_top_m_per_px"]
@@ -52,9 +55,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 Sampler = Literal["grid", "lhs", "sobol", "csv"]
-OutputKind = Literal["model", "report", "design", "trial"]
+OutputKind = Literal["model", "report", "design", "trial", "host"]
 SAMPLERS = ("grid", "lhs", "sobol", "csv")
-OUTPUT_KINDS = ("model", "report", "design", "trial")
+OUTPUT_KINDS = ("model", "report", "design", "trial", "host")
 _STUDY_KEYS = {"title", "rig", "rigs", "sampler", "samples", "seed", "points", "chunk", "notes"}
 _VAR_KEYS = {"path", "lower", "upper", "points", "values"}
 _OUT_KEYS = {"name", "value", "trials", "options", "seed", *OUTPUT_KINDS}
@@ -84,9 +87,9 @@ class SweepVariable:
 
     @property
     def domain(self) -> str:
-        """``rig``, ``params`` or ``trial``: what the path addresses."""
+        """``rig``, ``params``, ``trial`` or ``option``: what the path addresses."""
         head = self.path.split(".", 1)[0]
-        return head if head in ("params", "trial") else "rig"
+        return head if head in ("params", "trial", "option") else "rig"
 
     @property
     def key(self) -> str:
@@ -168,7 +171,7 @@ def _variable(where: str, raw: Any, sampler: str) -> SweepVariable:
     paths = [str(q) for q in given]
     path = paths[0]
     linked = tuple(paths[1:])
-    if linked and any(q.split(".", 1)[0] in ("params", "trial") for q in paths):
+    if linked and any(q.split(".", 1)[0] in ("params", "trial", "option") for q in paths):
         raise StudyError(f"{where}: only rig paths can be linked in one variable, got {paths}")
     if len(set(paths)) != len(paths):
         raise StudyError(f"{where}: a path appears twice in {paths}")
@@ -230,20 +233,25 @@ def _output(where: str, raw: Any) -> Output:
     if not isinstance(name, str) or not name.replace("_", "").replace(".", "").isalnum():
         raise StudyError(f"{where}: name must be letters, digits, '_' or '.', got {name!r}")
     value = raw.get("value", "objective" if kind == "design" else "")
-    if kind == "design":
-        if not isinstance(value, str) or not value:
-            raise StudyError(f"{where}: value must be objective, status or a variable path")
+    if kind in ("design", "host"):
+        if not isinstance(value, str) or (kind == "design" and not value):
+            raise StudyError(f"{where}: value must be objective, status or a variable path "
+                             "(design) or a key of the function's result (host)")  # fmt: skip
     elif "value" in raw:
-        raise StudyError(f"{where}: value is for design outputs only")
+        raise StudyError(f"{where}: value is for design and host outputs only")
     trials, options, seed = 1, {}, 0
-    if kind == "trial":
-        trials = _int(where, "trials", raw.get("trials", 1))
+    if kind in ("trial", "host"):
         options = raw.get("options", {})
         if not isinstance(options, dict):
-            raise StudyError(f"{where}: options must be a table of TrialOptions fields (SI)")
+            raise StudyError(f"{where}: options must be a table (TrialOptions fields, SI, or "
+                             "the host function's options)")  # fmt: skip
+    elif "options" in raw:
+        raise StudyError(f"{where}: options is for trial and host outputs only")
+    if kind == "trial":
+        trials = _int(where, "trials", raw.get("trials", 1))
         seed = _int(where, "seed", raw.get("seed", 0), lo=0)
     else:
-        for key in ("trials", "options", "seed"):
+        for key in ("trials", "seed"):
             if key in raw:
                 raise StudyError(f"{where}: {key} is for trial outputs only")
     return Output(name, kind, target, value, trials, dict(options), seed)  # type: ignore[arg-type]
@@ -359,6 +367,9 @@ def load_study(path: str | Path) -> Study:
             raise StudyError(f"{p}: variable {v.path!r} is a design parameter but no output is one")
         if v.domain == "trial" and "trial" not in kinds:
             raise StudyError(f"{p}: variable {v.path!r} is a trial option but no output is one")
+        if v.domain == "option" and "host" not in kinds:
+            raise StudyError(f"{p}: variable {v.path!r} is a host function option but no output "
+                             "is a host function")  # fmt: skip
     sens = None
     if "sensitivity" in data:
         sens = _sensitivity(f"{p}: [sensitivity]", data["sensitivity"], outputs)
