@@ -177,6 +177,9 @@ variables = [{ path = "gimbals.0.height_mm", lower = 150.0, upper = 600.0 }]
         (GOOD.replace("variables", "variabels"), "unknown key(s)"),
         (GOOD.replace("builder = ", 'in_demo = "no"\nbuilder = '), "in_demo must be true or false"),
         ("[h\n", "not valid TOML"),
+        (GOOD + "[h.solver]\nrho_zero = 1e3\n", "[h].solver: unknown setting 'rho_zero'"),
+        (GOOD + "[h.solver]\nrho0 = -1.0\n", "[h].solver: rho0 must be a number > 0"),
+        (GOOD + "[h.solver]\nmax_outer = 2.5\n", "max_outer must be an integer, got 2.5"),
     ],
 )
 def test_bad_problem_files_name_the_file_and_key(tmp_path, text, message):
@@ -186,6 +189,14 @@ def test_bad_problem_files_name_the_file_and_key(tmp_path, text, message):
         specs = load_problem_file(problem_file_for(rig_path))
         build_problem(rig, specs["h"])
     assert message in str(exc.value)
+
+
+def test_a_solver_table_sets_only_its_al_settings(tmp_path):
+    rig_path = write(tmp_path, GOOD + "[h.solver]\nrho0 = 1e3\nmax_outer = 12\n")
+    s = load_problem_file(problem_file_for(rig_path))["h"]
+    assert s.solver == al.ALSettings(rho0=1000.0, max_outer=12)
+    assert isinstance(s.solver.max_outer, int)
+    assert load_problem_file(problem_file_for(XI))["gimbal_height"].solver == al.ALSettings()
 
 
 def test_bad_variable_paths_bounds_and_choices_are_problem_errors(tmp_path):

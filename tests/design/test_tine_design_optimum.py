@@ -1,5 +1,5 @@
 """The Zhang tine_design optimum stays where it was, and the faster soft minimum is the same
-function as the vmapped logsumexp it replaced."""
+function as the vmapped logsumexp it replaced, with the same derivatives of every order used."""
 
 from pathlib import Path
 
@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from wdopt import rigs
+from wdopt.design import al
 from wdopt.design.ipopt import solve_ipopt
 from wdopt.design.optimise import start_point
 from wdopt.design.problem import compile_problem
@@ -47,6 +48,41 @@ def test_block_soft_min_is_the_vmapped_logsumexp_in_value_and_gradient():
     assert np.all(np.isfinite(ga))
     np.testing.assert_allclose(ga, gb, rtol=1e-10, atol=1e-13)
     np.testing.assert_allclose(sa, sb, rtol=1e-10)
+
+
+def test_written_out_derivative_matches_autodiff_forward_reverse_and_second_order():
+    rng = np.random.default_rng(5)
+    points = jnp.asarray(rng.uniform(-0.1, 0.1, (30, 2)))
+    tips0 = jnp.asarray(rng.uniform(-0.2, 0.2, (200, 2)))
+    move = jnp.asarray(rng.normal(size=(200, 2)))
+    soft = jnp.asarray(0.002)
+
+    def summed(fn, r, s):  # tips and softness driven by two scalars, as a design solve does
+        tips = tips0 * (1.0 + 0.1 * r) + 0.01 * r**2 * move
+        return jnp.sum(jnp.sin(40.0 * fn(points * (1.0 + 0.05 * r), tips, s)))
+
+    r = jnp.asarray(0.3)
+    ja = jax.jit(jax.jacfwd(lambda r, s: summed(_soft_min_distance, r, s), argnums=(0, 1)))(r, soft)
+    jb = jax.jit(jax.jacfwd(lambda r, s: summed(vmapped, r, s), argnums=(0, 1)))(r, soft)
+    np.testing.assert_allclose(ja, jb, rtol=1e-10)
+    ha = jax.jit(jax.hessian(lambda r: summed(_soft_min_distance, r, soft)))(r)
+    hb = jax.jit(jax.hessian(lambda r: summed(vmapped, r, soft)))(r)
+    np.testing.assert_allclose(ha, hb, rtol=1e-9)
+
+
+def test_problem_file_sets_the_al_penalty_start():
+    spec = load_problem_file(problem_file_for(ZH))["tine_design"]
+    assert spec.solver == al.ALSettings(rho0=1e3)
+
+
+@pytest.mark.slow
+def test_al_with_the_file_settings_reaches_the_reference_at_phase_one_half():
+    spec = load_problem_file(problem_file_for(ZH))["tine_design"]
+    c = compile_problem(build_problem(rigs.load(ZH), spec, choice={"blade.tine_count": 3}))
+    p = {"phase_pitch_fraction": 0.5}
+    sol = al.solve(c, x0_si=start_point(c, spec, p), params=p, settings=spec.solver)
+    assert sol.status == "converged", sol.message
+    np.testing.assert_allclose([*sol.x_si, sol.objective], REFERENCE[0.5], rtol=1e-6)
 
 
 @pytest.mark.slow

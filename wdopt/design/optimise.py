@@ -79,7 +79,7 @@ def start_point(c: Compiled, spec: ProblemSpec, params: Mapping[str, float]) -> 
 def _solve(c: Compiled, spec: ProblemSpec, solver: Solver, params: Mapping[str, float]) -> Solution:
     x0 = start_point(c, spec, params)
     if solver == "al":
-        return al.solve(c, x0_si=x0, params=params)
+        return al.solve(c, x0_si=x0, params=params, settings=spec.solver)
     return solve_ipopt(c, x0_si=x0, params=params)
 
 

@@ -10,9 +10,13 @@ and softness shrinks.
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 from jax import Array
+from jax.custom_derivatives import SymbolicZero
 from jax.typing import ArrayLike
 
 from . import _trochoid as tr
@@ -37,22 +41,67 @@ def _pass_samples(rotor: TineRotor, x_lo: Array, x_hi: Array, samples: int) -> A
     return tine_tip_positions(rotor, t).reshape(-1, 2)
 
 
+@jax.custom_jvp
 def _soft_min_distance(points: Array, tips: Array, softness: Array) -> Array:
     """Return -softness log sum_k exp(-|tip_k - q| / softness) for each point q, (Q,), metres.
 
     The same value as ``-softness * logsumexp(-safe_norm(tips - q) / softness)`` per point, written
     as one broadcast (Q, K) block instead of a vmap over points, with the shift by the nearest
-    distance outside the gradient (the value does not depend on it): XLA fuses it into a few
-    passes over the block, 4-6x faster than the vmapped form forward and 2-4x with the gradient
-    (benchmarks/bench_tine_design.py). Distances use the double-where square root of
-    :func:`wdopt.models._trochoid.safe_sqrt`, so a tip exactly on a point has a zero gradient.
+    distance (the value does not depend on it): XLA fuses it into a few passes over the block,
+    4-6x faster than the vmapped form (benchmarks/bench_tine_design.py). Distances use the
+    double-where square root of :func:`wdopt.models._trochoid.safe_sqrt`, so a tip exactly on a
+    point has a zero gradient.
+
+    The derivative is written out (:func:`_soft_min_jvp`) instead of traced through the block:
+    the tangent is d value = sum_k w_k d|tip_k - q| + (value - sum_k w_k d_k) / softness
+    d softness with the soft-max weights w_k, one weighted reduction over the block, and it is
+    differentiated again by autodiff where a second order is needed. Same numbers as autodiff
+    through the block to ~1e-15; the tine_design objective's gradient 45 -> 37 ms (forward
+    5 ms). What keeps it at ~7x the forward pass is XLA on CPU: two reductions over one shared
+    (Q, K) producer run ~7x slower than either alone (measured), and the primal and tangent
+    reductions share the distances.
+    """
+    return _soft_min_block(points, tips, softness)[-1]
+
+
+def _soft_min_block(points: Array, tips: Array, softness: Array) -> tuple[Array, ...]:
+    """Return offsets dx, dy, distances d, weights e (Q, K), sum of e (Q,), soft minimum (Q,).
+
+    The weights e = exp((nearest - d) / softness) are shifted by the nearest distance, which
+    cancels in the value and in the normalised weights e / sum(e).
     """
     dx = points[:, None, 0] - tips[None, :, 0]
     dy = points[:, None, 1] - tips[None, :, 1]
     d = tr.safe_sqrt(dx * dx + dy * dy)
-    nearest = jax.lax.stop_gradient(jnp.min(d, axis=1))
-    total = jnp.sum(jnp.exp((nearest[:, None] - d) / softness), axis=1)
-    return nearest - softness * jnp.log(total)
+    nearest = jnp.min(d, axis=1)
+    e = jnp.exp((nearest[:, None] - d) / softness)
+    total = jnp.sum(e, axis=1)
+    return dx, dy, d, e, total, nearest - softness * jnp.log(total)
+
+
+@functools.partial(_soft_min_distance.defjvp, symbolic_zeros=True)
+def _soft_min_jvp(primals: tuple[Array, Array, Array], tangents: tuple[Any, Any, Any]) -> Any:
+    """Tangent of the soft minimum, linear in the tangents of points, tips and softness.
+
+    Zero tangents arrive symbolic and their terms are left out (a design solve moves the tips
+    only). The weighted sum is one elementwise expression reduced over the tips.
+    """
+    points, tips, softness = primals
+    d_points, d_tips, d_soft = tangents
+    dx, dy, d, e, total, value = _soft_min_block(points, tips, softness)
+    pos = d > 0.0
+    u = jnp.where(pos, e / jnp.where(pos, d, 1.0), 0.0)
+    tx = jnp.zeros_like(dx)
+    ty = jnp.zeros_like(dy)
+    if not isinstance(d_points, SymbolicZero):
+        tx, ty = tx + d_points[:, None, 0], ty + d_points[:, None, 1]
+    if not isinstance(d_tips, SymbolicZero):
+        tx, ty = tx - d_tips[None, :, 0], ty - d_tips[None, :, 1]
+    d_value = jnp.sum(u * (dx * tx + dy * ty), axis=1) / total
+    if not isinstance(d_soft, SymbolicZero):
+        wd = jnp.sum(e * d, axis=1) / total
+        d_value = d_value + (value - wd) / softness * d_soft
+    return value, d_value
 
 
 def stem_clearance_smooth_m(

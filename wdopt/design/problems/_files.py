@@ -19,6 +19,9 @@ Format of ``rigs/<rig>.problems.toml`` (one table per problem)::
     [camera_tilt.starts]                        # optional start grid over some variables: the
     "camera.tilt_deg" = [5.0, 15.0, 25.0]       # best feasible grid point starts the solve
 
+    [camera_tilt.solver]                        # optional augmented-Lagrangian settings (fields
+    rho0 = 1e3                                  # of wdopt.design.al.ALSettings); others default
+
 Every key is checked: an unknown builder, parameter, option or section, a parameter that is not a
 finite number, or empty candidate lists raise :class:`ProblemFileError` naming the file, problem
 and key.
@@ -26,12 +29,14 @@ and key.
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from wdopt.design.al import ALSettings
 from wdopt.design.problem import Problem, ProblemError, Variable
 from wdopt.design.problems import (
     camera_accuracy,
@@ -54,7 +59,7 @@ BUILDERS: dict[str, Builder] = {
     )
 }
 _KEYS = {"builder", "title", "variables", "params", "options", "discrete", "starts", "notes",
-         "in_demo"}  # fmt: skip
+         "in_demo", "solver"}  # fmt: skip
 
 
 class ProblemFileError(ProblemError):
@@ -76,6 +81,7 @@ class ProblemSpec:
     notes: str = ""
     source: str = ""
     in_demo: bool = True
+    solver: ALSettings = field(default_factory=ALSettings)
 
 
 def problem_file_for(rig_path: str | Path) -> Path:
@@ -158,6 +164,7 @@ def _spec(source: str, name: str, table: Any) -> ProblemSpec:
     if not isinstance(in_demo, bool):
         raise ProblemFileError(f"{where}: in_demo must be true or false, got {in_demo!r}")
     return ProblemSpec(
+        solver=_solver(where, table.get("solver", {})),
         name=name,
         builder=builder,
         title=title,
@@ -170,6 +177,28 @@ def _spec(source: str, name: str, table: Any) -> ProblemSpec:
         source=source,
         in_demo=in_demo,
     )
+
+
+def _solver(where: str, raw: Any) -> ALSettings:
+    """Return the AL settings of a problem's optional [<name>.solver] table."""
+    if not isinstance(raw, dict):
+        raise ProblemFileError(f"{where}.solver must be a table, got {raw!r}")
+    types = {f.name: f.type for f in dataclasses.fields(ALSettings)}
+    values: dict[str, Any] = {}
+    for key, value in raw.items():
+        if key not in types:
+            raise ProblemFileError(
+                f"{where}.solver: unknown setting {key!r}; known: {sorted(types)}"
+            )
+        if not is_number(value) or value <= 0:
+            raise ProblemFileError(f"{where}.solver: {key} must be a number > 0, got {value!r}")
+        if types[key] in (int, "int"):
+            if not float(value).is_integer():
+                raise ProblemFileError(f"{where}.solver: {key} must be an integer, got {value!r}")
+            values[key] = int(value)
+        else:
+            values[key] = float(value)
+    return ALSettings(**values)
 
 
 def load_problem_file(path: str | Path) -> dict[str, ProblemSpec]:
