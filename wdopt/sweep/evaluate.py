@@ -265,7 +265,7 @@ class Evaluator:
                     if not params:  # static variables only: batch the first parameter as is
                         first, value = next(iter(c.problem.params.items()))
                         params = {first: np.full(xs.shape[0], float(value))}
-                    res = solve_batch(c, params)
+                    res = solve_batch(c, params, settings=self.specs[name].solver)
                 except Exception as exc:
                     out.status[rows] = ERROR
                     out.errors.append(f"design {name} at {self._where(x[rows][0])}: {exc}")
