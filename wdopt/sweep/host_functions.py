@@ -78,3 +78,7 @@ def options_with_defaults(
         raise ValueError(f"host function {name!r}: unknown option(s) {sorted(unknown)}; "
                          f"known: {sorted(defaults)}")  # fmt: skip
     return {**defaults, **opts}
+
+
+# Registrations live beside the code they call, one module per study area; importing them here
+# fills the registry whenever a study names a host function.
