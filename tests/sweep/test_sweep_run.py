@@ -363,3 +363,16 @@ value = "weeds"
     assert (
         "gives ['lasing_s', 'weeds'], not 'area'" in (tmp_path / "bad" / "errors.jsonl").read_text()
     )
+
+
+def test_float32_model_outputs_agree_with_float64(tmp_path):
+    study = study_file(tmp_path, sampler="sobol", chunk=64)
+    f32 = tmp_path / "f32.toml"
+    f32.write_text(study.read_text().replace("chunk = 64", 'chunk = 64\nprecision = "float32"'))
+    run_study(study, tmp_path / "a", progress=False)
+    run_study(f32, tmp_path / "b", progress=False)
+    a = pd.read_parquet(tmp_path / "a" / "results.parquet")
+    b = pd.read_parquet(tmp_path / "b" / "results.parquet")
+    assert not np.array_equal(a["gsd_top"], b["gsd_top"])  # computed in float32 indeed
+    for col in ("gsd_top", "footprint_nearest_ahead_m"):
+        assert np.allclose(a[col], b[col], rtol=2e-5, atol=1e-7)

@@ -123,8 +123,14 @@ class Evaluator:
         return {p: float(v) for p, v in zip(self.paths, row, strict=True)}
 
     # -- model outputs ------------------------------------------------------------------------
-    def _static_key(self, row: np.ndarray) -> tuple[float, ...]:
-        return tuple(float(row[i]) for i, p in enumerate(self.paths) if p in self.static)
+    def _groups(self, x: np.ndarray) -> list[tuple[tuple[float, ...], np.ndarray]]:
+        """The chunk's rows grouped by the values of the static variables: (key, row mask)."""
+        cols = [i for i, p in enumerate(self.paths) if p in self.static]
+        if not cols:
+            return [((), np.ones(x.shape[0], bool))]
+        keys, inverse = np.unique(x[:, cols], axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        return [(tuple(float(v) for v in k), inverse == j) for j, k in enumerate(keys)]
 
     def _rig_for(self, key: tuple[float, ...]) -> Any:
         static = [p for p in self.paths if p in self.static]
@@ -139,6 +145,11 @@ class Evaluator:
         from wdopt.design.problem import Variable, apply_variables, resolve_variable
 
         rig0 = self._rig_for(key)
+        dtype = jnp.float32 if self.study.precision == "float32" else jnp.float64
+        if dtype == jnp.float32:  # the rig's numbers too, or they promote the work to float64
+            import equinox as eqx
+
+            rig0 = jax.tree.map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, rig0)
         cols = [i for i in self.rig_cols if self.paths[i] not in self.static]
         cols = [i for i in cols for _ in self.study.variables[i].targets]  # linked: same column
         resolved = tuple(
@@ -146,26 +157,26 @@ class Evaluator:
             for v in dict.fromkeys(self.study.variables[i] for i in cols)
             for q in v.targets
         )
-        factors = jnp.asarray([rv.factor for rv in resolved])
+        factors = jnp.asarray([rv.factor for rv in resolved], dtype)
         fns = [f.fn for f in self.functions]
         idx = jnp.asarray(cols, dtype=int)
 
         def one(x: jax.Array) -> jax.Array:
             rig = apply_variables(rig0, resolved, x[idx] * factors)
-            return jnp.stack([jnp.asarray(fn(rig), float).reshape(()) for fn in fns])
+            return jnp.stack([jnp.asarray(fn(rig), dtype).reshape(()) for fn in fns])
 
         batched = jax.jit(jax.vmap(one))
         devices = jax.devices()
         self._scalar_fns = one  # the last program's per-sample function (sensitivities)
 
         def run(x: np.ndarray) -> np.ndarray:
-            xj = jnp.asarray(x, float)
+            xj = jnp.asarray(x, dtype)
             if len(devices) > 1 and x.shape[0] % len(devices) == 0:
                 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
                 mesh = Mesh(np.asarray(devices), ("samples",))
                 xj = jax.device_put(xj, NamedSharding(mesh, PartitionSpec("samples")))
-            return np.asarray(batched(xj))
+            return np.asarray(batched(xj), dtype=float)
 
         self._model_fns[key] = run
         return run
@@ -194,9 +205,7 @@ class Evaluator:
         return batched, self._scalar_fns
 
     def _eval_models(self, x: np.ndarray, out: ChunkResult) -> None:
-        keys = [self._static_key(r) for r in x]
-        for key in dict.fromkeys(keys):
-            rows = np.array([k == key for k in keys])
+        for key, rows in self._groups(x):
             xs = _pad(x[rows], self.chunk)
             try:
                 vals = self._model_program(key)(xs)[: rows.sum()]
@@ -251,11 +260,9 @@ class Evaluator:
         from wdopt._units import si_name
         from wdopt.design.al import solve_batch
 
-        keys = [self._static_key(r) for r in x]
         pcols = [(i, *si_name(v.key)) for i, v in enumerate(self.study.variables)
                  if v.domain == "params"]  # fmt: skip
-        for key in dict.fromkeys(keys):
-            rows = np.array([k == key for k in keys])
+        for key, rows in self._groups(x):
             for name in dict.fromkeys(o.target for o in self.designs):
                 outs = [o for o in self.designs if o.target == name]
                 try:

@@ -10,6 +10,7 @@ A study file is TOML::
     seed = 0                                  # lhs, sobol
     points = "points.csv"                     # csv: one column per variable path
     chunk = 65536                             # samples per compiled call (memory is flat in N)
+    precision = "float64"                     # model outputs: float32 is 2-3x faster on CPU
 
     [[variable]]                              # a rig path in the path's units, as problem files
     path = "camera.tilt_deg"
@@ -58,7 +59,8 @@ Sampler = Literal["grid", "lhs", "sobol", "csv"]
 OutputKind = Literal["model", "report", "design", "trial", "host"]
 SAMPLERS = ("grid", "lhs", "sobol", "csv")
 OUTPUT_KINDS = ("model", "report", "design", "trial", "host")
-_STUDY_KEYS = {"title", "rig", "rigs", "sampler", "samples", "seed", "points", "chunk", "notes"}
+_STUDY_KEYS = {"title", "rig", "rigs", "sampler", "samples", "seed", "points", "chunk", "notes",
+               "precision"}  # fmt: skip
 _VAR_KEYS = {"path", "lower", "upper", "points", "values"}
 _OUT_KEYS = {"name", "value", "trials", "options", "seed", *OUTPUT_KINDS}
 _SENS_KEYS = {"outputs", "sobol_base", "dgsm", "seed"}
@@ -134,6 +136,7 @@ class Study:
     seed: int = 0
     points_file: Path | None = None
     chunk: int = 65536
+    precision: str = "float64"
     sensitivity: Sensitivity | None = None
     notes: str = ""
     text_hash: str = ""
@@ -341,6 +344,9 @@ def load_study(path: str | Path) -> Study:
             raise StudyError(f'{where}: the csv sampler needs points = "FILE.csv"')
         points_file = (p.parent / table["points"]).resolve()
     chunk = _int(where, "chunk", table.get("chunk", 65536))
+    precision = table.get("precision", "float64")
+    if precision not in ("float64", "float32"):
+        raise StudyError(f"{where}: precision must be float64 or float32, got {precision!r}")
     if chunk > _MAX_CHUNK:
         raise StudyError(f"{where}: chunk must be <= {_MAX_CHUNK}, got {chunk}")
     raw_vars = data.get("variable")
@@ -391,5 +397,6 @@ def load_study(path: str | Path) -> Study:
     return Study(
         source=p.resolve(), title=title, rigs=rigs, sampler=sampler, variables=variables,
         outputs=outputs, samples=samples, seed=seed, points_file=points_file, chunk=chunk,
+        precision=precision,
         sensitivity=sens, notes=str(table.get("notes", "")), text_hash=digest.hexdigest(),
     )  # fmt: skip
