@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +23,13 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("out") / Path(args.study).stem
     from wdopt.sweep.runner import run_study
 
-    s = run_study(study, out, resume=args.resume, workers=args.workers,
-                  dask_address=args.dask, progress=not args.quiet)  # fmt: skip
+    try:
+        s = run_study(study, out, resume=args.resume, workers=args.workers,
+                      dask_address=args.dask, progress=not args.quiet)  # fmt: skip
+    except KeyboardInterrupt:
+        print(f"interrupted: the chunks finished so far are kept in {out}; continue with "
+              f"wdopt sweep {args.study} --out {out} --resume", file=sys.stderr)  # fmt: skip
+        return 130
     from wdopt.sweep.evaluate import STATUS_NAMES
 
     counts = ", ".join(f"{STATUS_NAMES.get(k, k)} {n}" for k, n in sorted(s.status_counts.items()))
