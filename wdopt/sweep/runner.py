@@ -142,8 +142,7 @@ def run_study(
         from wdopt.sweep.sensitivity_run import write_sensitivity
 
         write_sensitivity(study, out)
-    status = np.asarray(store.group["status"][:])
-    counts = {int(s): int((status == s).sum()) for s in np.unique(status)}
+    counts = store.status_counts()
     return RunSummary(out, results, lay.total, len(pending), resumed,
                       time.perf_counter() - t0, counts, engine)  # fmt: skip
 

@@ -1,14 +1,17 @@
 """Read a finished study back: its table, a summary and plots of outputs against inputs (no JAX).
 
 ``load_results`` returns a pandas DataFrame of every sample (``rig``, the variables, the outputs,
-``status``) whichever format the study wrote, and the provenance; a grid study's Dataset is
-``xarray.open_zarr(DIR / "results.zarr")``.
+``status``) whichever format the study wrote, and the provenance (for studies that fit in
+memory; a grid study's Dataset is ``xarray.open_zarr(DIR / "results.zarr")``, a sampled study's
+table ``pyarrow.dataset.dataset(DIR / "results.parquet")``, both lazy). ``summary`` and the plots
+read the flat working store chunk by chunk or a spaced subset of it, so they work on 1e8 samples.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +19,7 @@ import numpy as np
 
 from wdopt.sweep.evaluate import STATUS_NAMES
 from wdopt.sweep.store import GRID, RAW, TABLE
-from wdopt.sweep.study import StudyError
+from wdopt.sweep.study import OUTPUT_KINDS, StudyError
 
 
 def load_results(out_dir: str | Path) -> tuple[Any, dict[str, Any]]:
@@ -57,42 +60,75 @@ def _unjson(v: Any) -> Any:
     return v
 
 
-def _inputs_outputs(frame: Any, attrs: dict[str, Any]) -> tuple[list[str], list[str]]:
-    import tomllib
+def _raw(out_dir: str | Path) -> tuple[Any, dict[str, Any], list[str], list[str], list[str]]:
+    """The finished study's flat store: (group, provenance, rig names, inputs, outputs)."""
+    import zarr
 
+    d = Path(out_dir)
+    if not (d / TABLE).is_file() and not (d / GRID).is_dir():
+        load_results(d)  # raises the right error
+    raw: Any = zarr.open_group(str(d / RAW), mode="r")
+    attrs = dict(raw.attrs)
     study = tomllib.loads(attrs.get("study_text", ""))
-    inputs = [v["path"] for v in study.get("variable", [])]
-    outputs = [o.get("name") or next(o[k] for k in ("model", "report", "design", "trial") if k in o)
+    inputs = [v["path"] if isinstance(v["path"], str) else v["path"][0]
+              for v in study.get("variable", [])]  # fmt: skip
+    outputs = [o.get("name") or next(o[k] for k in OUTPUT_KINDS if k in o)
                for o in study.get("output", [])]  # fmt: skip
-    return [c for c in inputs if c in frame], [c for c in outputs if c in frame]
+    rigs = [Path(r).stem for r in attrs.get("rig_files", {})]
+    return raw, attrs, rigs, inputs, outputs
 
 
 def summary(out_dir: str | Path) -> dict[str, Any]:
-    """Samples, status counts and per-output statistics over the samples that succeeded."""
-    frame, attrs = load_results(out_dir)
-    inputs, outputs = _inputs_outputs(frame, attrs)
-    ok = frame["status"] == 0
-    stats: dict[str, Any] = {}
-    for name in outputs:
-        v = frame.loc[ok, name].to_numpy(float)
-        v = v[np.isfinite(v)]
-        stats[name] = (
-            {"min": float(v.min()), "mean": float(v.mean()), "max": float(v.max()),
-             "n": int(v.size)} if v.size else {"n": 0}
-        )  # fmt: skip
-    counts = frame["status"].value_counts().to_dict()
+    """Samples, status counts and per-output statistics over the samples that succeeded, read
+    chunk by chunk from the study's flat store (memory flat in the number of samples)."""
+    raw, attrs, rigs, inputs, outputs = _raw(out_dir)
+    status_arr = raw["status"]
+    total = int(status_arr.shape[0])
+    step = int(status_arr.chunks[0])
+    acc = {n: [math.inf, 0.0, -math.inf, 0] for n in outputs}  # min, sum, max, count
+    counts: dict[int, int] = {}
+    for i in range(0, total, step):
+        status = np.asarray(status_arr[i : i + step])
+        for c, k in zip(*np.unique(status, return_counts=True), strict=True):
+            counts[int(c)] = counts.get(int(c), 0) + int(k)
+        ok = status == 0
+        for name in outputs:
+            v = np.asarray(raw[name][i : i + step])[ok]
+            v = v[np.isfinite(v)]
+            if v.size:
+                a = acc[name]
+                a[0], a[1], a[2], a[3] = min(a[0], v.min()), a[1] + v.sum(), max(a[2], v.max()), \
+                    a[3] + v.size  # fmt: skip
+    stats = {n: ({"min": float(a[0]), "mean": float(a[1] / a[3]), "max": float(a[2]),
+                  "n": int(a[3])} if a[3] else {"n": 0}) for n, a in acc.items()}  # fmt: skip
     errors = Path(out_dir) / "errors.jsonl"
     return {
         "study": attrs.get("study_file"),
-        "samples": len(frame),
-        "rigs": sorted(frame["rig"].unique().tolist()),
+        "samples": total,
+        "rigs": rigs,
         "inputs": inputs,
-        "status": {STATUS_NAMES.get(int(k), str(k)): int(n) for k, n in counts.items()},
+        "status": {STATUS_NAMES.get(k, str(k)): n for k, n in sorted(counts.items())},
         "outputs": stats,
         "errors": sum(1 for _ in errors.open()) if errors.is_file() else 0,
         "provenance": {k: attrs.get(k) for k in ("study_hash", "git_revision", "wdopt_version",
                                                   "jax_version", "created_utc", "rig_files")},
     }  # fmt: skip
+
+
+def _plot_frame(out_dir: str | Path, limit: int = 20000) -> tuple[Any, list[str], list[str]]:
+    """At most ``limit`` samples (evenly spaced over the study) as a DataFrame, for plots."""
+    import pandas as pd
+
+    raw, _attrs, rigs, inputs, outputs = _raw(out_dir)
+    total = int(raw["status"].shape[0])
+    idx = np.unique(np.linspace(0, total - 1, min(limit, total)).astype(int))
+    x = np.asarray(raw["inputs"].oindex[idx, :])
+    cols: dict[str, Any] = {"rig": [rigs[i * len(rigs) // total] for i in idx]}
+    for j, name in enumerate(inputs):
+        cols[name] = x[:, j]
+    for name in [*outputs, "status"]:
+        cols[name] = np.asarray(raw[name].oindex[idx])
+    return pd.DataFrame(cols), inputs, outputs
 
 
 def plot_results(out_dir: str | Path, plots_dir: str | Path | None = None) -> list[Path]:
@@ -102,13 +138,10 @@ def plot_results(out_dir: str | Path, plots_dir: str | Path | None = None) -> li
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    frame, attrs = load_results(out_dir)
-    inputs, outputs = _inputs_outputs(frame, attrs)
+    frame, inputs, outputs = _plot_frame(out_dir)
     target = Path(plots_dir) if plots_dir is not None else Path(out_dir) / "plots"
     target.mkdir(parents=True, exist_ok=True)
-    ok = frame[frame["status"] == 0]
-    if len(ok) > 20000:  # a scatter of every sample of a large study says no more than this
-        ok = ok.sample(20000, random_state=0)
+    ok = frame[frame["status"] == 0]  # 20000 samples at most: a scatter says no more
     written = []
     for name in outputs:
         n = len(inputs)

@@ -138,17 +138,29 @@ class RawStore:
         self.dir.mkdir(parents=True, exist_ok=True)
         g = zarr.open_group(str(path), mode="w")
         lay, d = self.layout, len(study.variables)
+        # Uncompressed: sampled inputs and model outputs barely compress, and zstd on every
+        # chunk cost more than the models (benchmarks/bench_sweep_engine.py).
         g.create_array("inputs", shape=(lay.total, d), chunks=(lay.chunk, d), dtype="f8",
-                       fill_value=np.nan)  # fmt: skip
+                       fill_value=np.nan, compressors=None)  # fmt: skip
         for o in study.outputs:
             g.create_array(o.name, shape=(lay.total,), chunks=(lay.chunk,), dtype="f8",
-                           fill_value=np.nan)  # fmt: skip
+                           fill_value=np.nan, compressors=None)  # fmt: skip
         g.create_array("status", shape=(lay.total,), chunks=(lay.chunk,), dtype="i1",
                        fill_value=-1)  # fmt: skip
         g.create_array("done", shape=(lay.n_chunks,), chunks=(1,), dtype="bool",
                        fill_value=False)  # fmt: skip
         g.attrs.update(provenance(study))
         self.group = g
+
+    def status_counts(self) -> dict[int, int]:
+        """Samples per status code, read chunk by chunk (memory flat in the samples)."""
+        counts: dict[int, int] = {}
+        arr, step = self.group["status"], self.layout.chunk
+        for i in range(0, self.layout.total, step):
+            codes, n = np.unique(np.asarray(arr[i : i + step]), return_counts=True)
+            for c, k in zip(codes.tolist(), n.tolist(), strict=True):
+                counts[int(c)] = counts.get(int(c), 0) + int(k)
+        return counts
 
     def pending(self) -> list[int]:
         """Chunks not yet written, in order."""
