@@ -7,9 +7,10 @@ scaling over Dask workers on this machine.
    top and the nearest ground ahead) run by ``wdopt sweep`` in a fresh process per size, chunks of
    2^20 samples; wall time, samples per second, the process's peak RSS (``ru_maxrss``) and the
    results' size on disk. Memory flat in N means the peak does not grow with N.
-2. Scaling: a study whose chunks are compute-bound (Xiong 2017's gimbal-height design optimum,
-   one batched AL solve per sample, over the resolution requirement) on a LocalCluster of 1 and 2
-   one-thread workers; the compile per worker is included, as a user pays it.
+2. Scaling: a study whose chunks are compute-bound (Xiong 2017's tray field trial, the robot's
+   runtime over a simulated tray, about 0.5 s a sample, over the laser's dwell) on a LocalCluster
+   of 1 and 2 one-thread workers; each worker's start-up (imports, compiles) is included, as a
+   user pays it.
 """
 
 from __future__ import annotations
@@ -51,21 +52,19 @@ model = "footprint_nearest_ahead_m"
 """)
 
 
-def _design_study(path: Path, n: int, chunk: int) -> None:
+def _trial_study(path: Path, n: int) -> None:
     path.write_text(f"""
 [study]
 rig = "{XIONG}"
 sampler = "lhs"
 samples = {n}
-chunk = {chunk}
+chunk = 2
 [[variable]]
-path = "params.resolution_max_mm"
-lower = 0.5
-upper = 0.9
+path = "laser.dwell_s"
+lower = 0.3
+upper = 1.0
 [[output]]
-name = "h_opt_mm"
-design = "gimbal_height"
-value = "gimbals.0.height_mm"
+trial = "tray_time_s"
 """)
 
 
@@ -95,7 +94,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=float, nargs="+", default=[1e6, 1e7, 1e8])
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--design-samples", type=int, default=64)
+    ap.add_argument("--trial-samples", type=int, default=64)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     wdopt = ["sweep"]
@@ -113,13 +112,13 @@ def main() -> int:
             results["throughput"].append(row)
             print(json.dumps(row), file=sys.stderr)
             shutil.rmtree(t / "o")
-        study = t / "design.toml"
-        _design_study(study, a.design_samples, max(a.design_samples // 8, 1))
+        study = t / "trial.toml"
+        _trial_study(study, a.trial_samples)
         for w in a.workers:
             out = t / f"d{w}"
             wall, _ = _run([*wdopt, str(study), "--out", str(out), "--quiet", "--workers",
                             str(w)], env, t)  # fmt: skip
-            row = {"workers": w, "wall_s": wall, "samples": a.design_samples}
+            row = {"workers": w, "wall_s": wall, "samples": a.trial_samples}
             results["scaling"].append(row)
             print(json.dumps(row), file=sys.stderr)
     if a.json:
