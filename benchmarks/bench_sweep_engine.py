@@ -93,7 +93,8 @@ def _du(path: Path) -> int:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=float, nargs="+", default=[1e6, 1e7, 1e8])
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2],
+                    help="0: this process, no Dask")  # fmt: skip
     ap.add_argument("--trial-samples", type=int, default=64)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
@@ -116,8 +117,8 @@ def main() -> int:
         _trial_study(study, a.trial_samples)
         for w in a.workers:
             out = t / f"d{w}"
-            wall, _ = _run([*wdopt, str(study), "--out", str(out), "--quiet", "--workers",
-                            str(w)], env, t)  # fmt: skip
+            engine = ["--workers", str(w)] if w else []
+            wall, _ = _run([*wdopt, str(study), "--out", str(out), "--quiet", *engine], env, t)
             row = {"workers": w, "wall_s": wall, "samples": a.trial_samples}
             results["scaling"].append(row)
             print(json.dumps(row), file=sys.stderr)
