@@ -87,9 +87,10 @@ def test_csv_points_are_read_by_column_name(tmp_path):
         ("[[output]]", '[[output]]\nname = "status"', "clash with an input"),
         ("[[output]]", "[[output]]\ntrials = 2", "trials is for trial outputs only"),
         (
-            'path = "camera.mount_height_m"',
-            'path = "params.speed_m_per_s"',
-            "is a design parameter but no output is one",
+            'path = "camera.mount_height_m"\nvalues = [1.5, 2.0]\n\n[[output]]\n'
+            'model = "gsd_top_along_m_per_px"',
+            'path = "params.speed_m_per_s"\nvalues = [1.5, 2.0]\n\n[[output]]\nreport = "camera.x"',
+            "is a design or model parameter but no output is a design or model output",
         ),
     ],
 )

@@ -1,6 +1,7 @@
 """Evaluate a study's outputs on a chunk of sample points of one rig.
 
-- ``model`` outputs (registered sweep functions, :mod:`wdopt.sweep.functions`): one compiled
+- ``model`` outputs (registered sweep functions, :mod:`wdopt.sweep.functions`; ``params.*``
+  variables are the parameters of those that take some): one compiled
   ``jit(vmap(...))`` of all of them per rig (and per value of any static rig field swept, such
   as ``blade.tine_count``), on chunks padded to the study's chunk size so every chunk runs the same
   program; where JAX has several devices the chunk is sharded across them.
@@ -116,6 +117,7 @@ class Evaluator:
                     f.check(self.rig)
             except ValueError as exc:
                 raise StudyError(f"{study.source}: [[output]] model: {exc}") from None
+            self._check_model_params()
         if self.designs:
             self._check_designs()
 
@@ -147,12 +149,17 @@ class Evaluator:
             for q in v.targets
         )
         factors = jnp.asarray([rv.factor for rv in resolved])
-        fns = [f.fn for f in self.functions]
         idx = jnp.asarray(cols, dtype=int)
+        pcols = self._param_cols()
 
         def one(x: jax.Array) -> jax.Array:
             rig = apply_variables(rig0, resolved, x[idx] * factors)
-            return jnp.stack([jnp.asarray(fn(rig), float).reshape(()) for fn in fns])
+            p = {name: x[i] * factor for i, name, factor in pcols}
+            return jnp.stack([
+                jnp.asarray(f.evaluate(rig, {k: v for k, v in p.items() if k in f.params}),
+                            float).reshape(())
+                for f in self.functions
+            ])  # fmt: skip
 
         batched = jax.jit(jax.vmap(one))
         devices = jax.devices()
@@ -192,6 +199,25 @@ class Evaluator:
             return np.concatenate(out)
 
         return batched, self._scalar_fns
+
+    def _param_cols(self) -> list[tuple[int, str, float]]:
+        """(column, SI name, factor) of the ``params.*`` variables that model outputs take."""
+        from wdopt._units import si_name
+
+        taken = {k for f in self.functions for k in f.params}
+        return [(i, *si_name(v.key)) for i, v in enumerate(self.study.variables)
+                if v.domain == "params" and si_name(v.key)[0] in taken]  # fmt: skip
+
+    def _check_model_params(self) -> None:
+        from wdopt._units import si_name
+
+        taken = {k for f in self.functions for k in f.params}
+        for v in self.study.variables:
+            if v.domain == "params" and not self.designs and si_name(v.key)[0] not in taken:
+                raise StudyError(
+                    f"{self.study.source}: [[variable]] {v.path!r}: no model output takes "
+                    f"{si_name(v.key)[0]!r}; their parameters: {sorted(taken) or 'none'}"
+                )
 
     def _eval_models(self, x: np.ndarray, out: ChunkResult) -> None:
         keys = [self._static_key(r) for r in x]

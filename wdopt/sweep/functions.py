@@ -21,8 +21,9 @@ quantisation-error functions evaluate the rig report's 81 x 81 map of each gimba
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
 import jax
 
@@ -37,18 +38,41 @@ class SweepFunction:
 
     Attributes:
         name: the name a study file gives in its outputs.
-        fn: pure JAX function of the rig (variables substituted) to a scalar, SI units.
+        fn: pure JAX function of the rig (variables substituted) to a scalar, SI units; with
+            ``params``, ``fn(rig, p)`` where ``p`` maps every parameter name to a scalar.
         unit: SI unit of the result ("m", "m/px", "rad", "1").
         needs: the rig part it reads: "camera", "blade" or "gimbals" (the field is always there;
             functions that need field values say so in ``doc`` and :meth:`check` tests them).
         doc: what the number is, one or two sentences.
+        params: the function's own inputs that are not rig fields (SI name -> default), swept
+            as ``params.<name>`` variables (any unit of the name's suffix); empty for most.
     """
 
     name: str
-    fn: Callable[[Rig], jax.Array]
+    fn: Callable[..., jax.Array]
     unit: str
     needs: str
     doc: str
+    params: Mapping[str, float] = field(default_factory=dict)
+
+    def evaluate(self, rig: Rig, p: Mapping[str, Any] | None = None) -> jax.Array:
+        """Return ``fn`` at the rig and the parameters ``p`` (SI) over their defaults.
+
+        Raises:
+            ValueError: ``p`` names a parameter the function does not take.
+        """
+        p = dict(p or {})
+        unknown = set(p) - set(self.params)
+        if unknown:
+            raise ValueError(
+                f"sweep output {self.name!r} takes no parameter(s) {sorted(unknown)}; its "
+                f"parameters: {sorted(self.params)}"
+            )
+        if not self.params:
+            return self.fn(rig)
+        import jax.numpy as jnp
+
+        return self.fn(rig, {k: jnp.asarray(p.get(k, v), float) for k, v in self.params.items()})
 
     def check(self, rig: Rig) -> None:
         """Raise ValueError naming the rig file and what is missing if ``fn`` cannot run on it.
@@ -64,7 +88,7 @@ class SweepFunction:
                 f"{rig.source or rig.name}: sweep output {self.name!r} needs a {section} "
                 "section, which the rig does not have"
             )
-        out = jax.eval_shape(self.fn, rig)
+        out = jax.eval_shape(self.evaluate, rig)
         if out.shape != ():
             raise ValueError(f"sweep output {self.name!r} returned shape {out.shape}, not a scalar")
 
@@ -157,3 +181,12 @@ def sweep_function(name: str) -> SweepFunction:
     except KeyError:
         known = ", ".join(sorted(FUNCTIONS))
         raise ValueError(f"unknown sweep output {name!r}; known: {known}") from None
+
+
+# Li 2015 error budget (pose bias and vibration as parameters): wdopt/sweep/_functions_li.py.
+from . import _functions_li as _li  # noqa: E402
+
+FUNCTIONS.update(
+    (name, SweepFunction(name, fn, unit, needs, doc, dict(_li.PARAMS)))
+    for name, fn, unit, needs, doc in _li.ENTRIES
+)

@@ -82,3 +82,4 @@ def options_with_defaults(
 
 # Registrations live beside the code they call, one module per study area; importing them here
 # fills the registry whenever a study names a host function.
+from wdopt.sweep import _host_tray as _host_tray  # noqa: E402  (Xiong tray time)

@@ -23,7 +23,8 @@ A study file is TOML::
     upper = 400.0
 
     [[variable]]
-    path = "params.forward_speed_m_per_s"     # a design problem's parameter (design outputs)
+    path = "params.forward_speed_m_per_s"     # a design problem's parameter (design outputs),
+                                              # or a model function's (its ``params``)
     ...                                       # trial.<option>: a field-trial option (trial outputs)
 
     [[output]]
@@ -363,8 +364,9 @@ def load_study(path: str | Path) -> Study:
         raise StudyError(f"{p}: output name(s) {sorted(clash)} repeat or clash with an input")
     for v in variables:
         kinds = {o.kind for o in outputs}
-        if v.domain == "params" and "design" not in kinds:
-            raise StudyError(f"{p}: variable {v.path!r} is a design parameter but no output is one")
+        if v.domain == "params" and not kinds & {"design", "model"}:
+            raise StudyError(f"{p}: variable {v.path!r} is a design or model parameter but no "
+                             "output is a design or model output")  # fmt: skip
         if v.domain == "trial" and "trial" not in kinds:
             raise StudyError(f"{p}: variable {v.path!r} is a trial option but no output is one")
         if v.domain == "option" and "host" not in kinds:
@@ -373,8 +375,11 @@ def load_study(path: str | Path) -> Study:
     sens = None
     if "sensitivity" in data:
         sens = _sensitivity(f"{p}: [sensitivity]", data["sensitivity"], outputs)
-        if any(v.domain != "rig" for v in variables):
-            raise StudyError(f"{p}: [sensitivity] needs every variable to be a rig path")
+        if any(v.domain not in ("rig", "params") for v in variables) or (
+            any(v.domain == "params" for v in variables) and "design" in {o.kind for o in outputs}
+        ):
+            raise StudyError(f"{p}: [sensitivity] needs every variable to be a rig path or a "
+                             "model output's parameter (params.*, no design outputs)")  # fmt: skip
     title = table.get("title", p.stem)
     if not isinstance(title, str):
         raise StudyError(f"{where}: title must be a string, got {title!r}")

@@ -14,7 +14,9 @@ simulated camera (:class:`wdopt.runtime.sources.SimCamera`) with the trial's dis
   controller still compensates the rig's nominal latency).
 - camera: frames at ``frame_scale`` of the camera's size, plants drawn by ``raster`` (default the
   polygon raster, :mod:`wdopt.runtime.sources._raster`: 2-3x faster on Li's weedy field),
-  bounced per frame by ``height_vibration_m`` / ``tilt_vibration_rad``; time-triggered at the
+  mounted ``camera_tilt_bias_rad`` / ``camera_height_bias_m`` off the rig's pose (the controller
+  keeps the rig's camera model), bounced per frame by ``height_vibration_m`` /
+  ``tilt_vibration_rad`` about that pose; time-triggered at the
   camera's frame rate (0.1 s when the rig gives none) unless the trial asks otherwise (Zhang's
   controller triggers its frames by distance: its camera can capture at any tick).
 """
@@ -27,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from wdopt._numeric import scalar
 from wdopt.runtime.clock import Clock
 from wdopt.runtime.sim import SimDevices, SimOdometry, devices_for
 from wdopt.runtime.sim._rig import ODOMETRY_JITTER_REL
@@ -89,7 +92,23 @@ def trial_devices(rig: Rig, opts: TrialOptions, seed: int, clock: Clock) -> SimD
 
 def trial_camera(rig: Rig, field: TrialField, opts: TrialOptions, seed: int,
                  **kwargs: Any) -> SimCamera:  # fmt: skip
-    """The rig camera over the trial's field with the trial's bounce and frame scale."""
+    """The rig camera over the trial's field with the trial's pose bias, bounce and frame scale.
+
+    Raises:
+        ValueError: the height bias puts the camera at or below the ground.
+    """
+    dt, dh = opts.camera_tilt_bias_rad, opts.camera_height_bias_m
+    if (dt or dh) and rig.camera is not None:
+        import equinox as eqx
+
+        cam = rig.camera
+        height = float(scalar(cam.mount_height_m)) + dh
+        if not height > 0.0:
+            raise ValueError(f"TrialOptions: camera_height_bias_m {dh} m puts the camera of "
+                             f"{rig.source} at {height} m, not above the ground")  # fmt: skip
+        true_cam = eqx.tree_at(lambda c: (c.tilt_rad, c.mount_height_m), cam,
+                               (cam.tilt_rad + dt, cam.mount_height_m + dh))  # fmt: skip
+        rig = eqx.tree_at(lambda r: r.camera, rig, true_cam)  # what the frames are rendered with
     return SimCamera.from_rig(
         rig,
         field.layout,

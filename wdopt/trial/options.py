@@ -29,6 +29,9 @@ Machine:
   (a driver or a cruise control holding the speed); the encoder's 1 % white jitter is on top.
 - ``height_vibration_m``, ``tilt_vibration_rad``: 1-sigma bounce and pitch of the camera mount,
   drawn per frame (the frame's camera is perturbed, the controller's model is not).
+- ``camera_tilt_bias_rad``, ``camera_height_bias_m``: the true camera's tilt and mount height
+  minus the rig's (which the controller's model keeps): a mounting error, the same in every
+  frame, on top of the bounce (0: the camera sits as the rig says).
 - ``odometry_scale_rel``: 1-sigma wheel-slip scale error of the odometry, drawn per trial.
 - ``latency_s``: the actuators' true latency (None: the rig's ``actuation_latency``, which the
   controller compensates; a different value is a latency the controller does not know).
@@ -77,6 +80,8 @@ class TrialOptions:
     speed_jitter_period_s: float = 3.0
     height_vibration_m: float = 0.005
     tilt_vibration_rad: float = math.radians(0.3)
+    camera_tilt_bias_rad: float = 0.0
+    camera_height_bias_m: float = 0.0
     odometry_scale_rel: float = 0.005
     latency_s: float | None = None
     frame_scale: float = 0.5
@@ -122,6 +127,10 @@ class TrialOptions:
                 raise bad(name, "in [0, 1]")
         if self.gap_rate >= 1.0:
             raise bad("gap_rate", "< 1 (a row needs crops)")
+        if not abs(self.camera_tilt_bias_rad) < math.pi / 4:
+            raise bad("camera_tilt_bias_rad", "within +-pi/4 rad (a mounting error, not a pose)")
+        if not abs(self.camera_height_bias_m) < 1.0:
+            raise bad("camera_height_bias_m", "within +-1 m (a mounting error, not a pose)")
         if not 0.0 < self.frame_scale <= 1.0:
             raise bad("frame_scale", "in (0, 1]")
         if self.speed_jitter_rel >= 0.3:
