@@ -1,14 +1,17 @@
 """Zhang et al. 2025 tine design over forward speed: feasibility, speed ratio, Table 2 trend.
 
 Usage:
-    python studies/zhang2025_tine_design/run.py [--quick] [--out DIR]
+    python studies/zhang2025_tine_design/run.py [--quick] [--out DIR] [--replot]
 
-For every forward speed and tine count the rig's ``tine_design`` problem (rigs/
-zhang2025_corn.problems.toml) is solved with IPOPT and, at the paper's speeds, cross-checked with
-the augmented Lagrangian. Then the 0.45 m/s design is driven at each of the paper's speeds with
-the spin the motor can give (the synchronous spin clipped to 30-40 rpm) over a row of plants, and
-the fraction of stems a tine touches is counted. Writes results.json and speed_study.png into
---out (default: this folder's out/). See README.md here.
+Runs two study files here through the sweep engine (``wdopt.sweep.runner.run_study``; each also
+runs alone with ``wdopt sweep FILE --out DIR``): tine_design.study.toml solves the rig's
+``tine_design`` problem (rigs/zhang2025_corn.problems.toml) with the augmented Lagrangian at every
+forward speed, tine count and symmetric phase; desync.study.toml then drives the 0.45 m/s design
+(its radius set to the optimum the first study found) at each of the paper's speeds with the spin
+the motor can give (the synchronous spin clipped to 30-40 rpm) over a row of plants and counts
+the stems a tine touches. The stored samples are read back (pandas) into results.json and
+speed_study.png in --out (default: this folder's out/); the studies are kept in --out/sweeps and
+a rerun resumes them. See README.md here.
 """
 
 from __future__ import annotations
@@ -20,71 +23,62 @@ import time
 from pathlib import Path
 from typing import Any
 
-import jax
 import numpy as np
 from matplotlib.figure import Figure
 
-from wdopt import rigs
-from wdopt.design import al
-from wdopt.design.ipopt import solve_ipopt
-from wdopt.design.optimise import start_point
-from wdopt.design.problem import compile_problem
-from wdopt.design.problems import build_problem, load_problem_file, problem_file_for
-from wdopt.models import blade as bm
+from wdopt.design.solution import STATUS
+from wdopt.sweep.resize import run_sized
+from wdopt.sweep.show import load_results
 
 HERE = Path(__file__).resolve().parent
-RIG = HERE.parents[1] / "rigs" / "zhang2025_corn.toml"
 PAPER_SPEEDS = (0.30, 0.40, 0.45, 0.55)
 # Table 2 (paper): weeding rate and seedling injury rate, %.
 PAPER_TABLE2 = {0.30: (91.2, 2.21), 0.40: (91.9, 2.15), 0.45: (92.6, 2.05), 0.55: (90.6, 2.35)}
 RPM = 60.0 / (2.0 * math.pi)
+# Smoke size (--quick, tests): the 0.45 m/s design only, 3 tines, the better phase; 40 plants.
+QUICK = {
+    "tine_design": {"params.forward_speed_m_per_s": [0.45], "blade.tine_count": [3],
+                    "params.phase_pitch_fraction": [0.5]},
+    "desync": {"option.plants": [40]},
+}  # fmt: skip
 
 
-def feasibility(speeds: list[float], counts: list[int]) -> list[dict[str, Any]]:
-    """Solve the design problem at each (speed, tine count, symmetric phase); one row each.
+def feasibility(folder: Path) -> list[dict[str, Any]]:
+    """One row per (speed, tine count, phase) from the stored design study."""
+    from wdopt import rigs
+    from wdopt.models import blade as bm
 
-    IPOPT solves every case; the augmented Lagrangian re-solves it from the same start as the
-    cross-check (both report infeasibility on their own).
-    """
-    rig = rigs.load(RIG)
-    spec = load_problem_file(problem_file_for(RIG))["tine_design"]
-    rows = []
-    for n in counts:
-        c = compile_problem(build_problem(rig, spec, choice={"blade.tine_count": n}))
-        for v in speeds:
-            for frac in spec.discrete["phase_pitch_fraction"]:
-                params = {"forward_speed_m_per_s": v, "phase_pitch_fraction": frac}
-                x0 = start_point(c, spec, params)
-                ip = solve_ipopt(c, x0_si=x0, params=params)
-                sol = al.solve(c, x0_si=x0, params=params)
-                x = ip.x_si
-                row: dict[str, Any] = {
-                    "speed_m_per_s": v,
-                    "tine_count": n,
-                    "phase_pitch_fraction": frac,
-                    "status": ip.status,
-                    "al_status": sol.status,
-                    "synchronous_spin_rpm": 2 * math.pi * v / (n * 0.25) * RPM,
-                    "radius_mm": 1e3 * float(x[0]),
-                    "spin_rpm": float(x[1]) * RPM,
-                    "speed_ratio": v / (float(x[1]) * float(x[0])),
-                    "swept_fraction": ip.objective,
-                    "ipopt_solve_s": ip.solve_time_s,
-                    "al_solve_s": sol.solve_time_s,
-                }
-                if sol.ok and ip.ok:
-                    scale = np.maximum(np.abs(x), 0.01 * (c.upper - c.lower))
-                    row["al_vs_ipopt_rel"] = float(np.max(np.abs(sol.x_si - x) / scale))
-                if ip.ok:  # the exact clearance (dense sampling + Newton) at the smooth optimum
-                    rotor = bm.TineRotor(
-                        radius_m=float(x[0]), spin_rad_per_s=float(x[1]), forward_speed_m_per_s=v,
-                        phase_rad=frac * 2 * math.pi / n, tine_width_m=0.010, tine_count=n,
-                    )  # fmt: skip
-                    exact = bm.stem_clearance_m(rotor, np.array([0.25, 0.0]), 0.018)
-                    row["exact_clearance_mm"] = 1e3 * float(exact)
-                rows.append(row)
-                print(f"  v={v:.2f} N={n} phase {frac}: {ip.status}, AL {sol.status}", flush=True)
-    return rows
+    frame = load_results(folder)[0]
+    rig = rigs.load(HERE.parents[1] / "rigs" / "zhang2025_corn.toml")
+    spacing = float(rig.field.plant_spacing_m or 0.25)
+    out = []
+    for rec in frame.to_dict("records"):
+        v = float(rec["params.forward_speed_m_per_s"])
+        n = int(rec["blade.tine_count"])
+        frac = float(rec["params.phase_pitch_fraction"])
+        radius, spin = 1e-3 * rec["radius_mm"], rec["spin_rpm"] / RPM
+        row: dict[str, Any] = {
+            "speed_m_per_s": v,
+            "tine_count": n,
+            "phase_pitch_fraction": frac,
+            "status": STATUS[int(rec["solve_status"])],
+            "synchronous_spin_rpm": 2 * math.pi * v / (n * spacing) * RPM,
+            "radius_mm": float(rec["radius_mm"]),
+            "spin_rpm": float(rec["spin_rpm"]),
+            "speed_ratio": v / (spin * radius),
+            "swept_fraction": float(rec["swept_fraction"]),
+        }
+        if row["status"] == "converged":  # the exact clearance (dense sampling + Newton)
+            rotor = bm.TineRotor(
+                radius_m=radius, spin_rad_per_s=spin, forward_speed_m_per_s=v,
+                phase_rad=frac * 2 * math.pi / n, tine_width_m=0.010, tine_count=n,
+            )  # fmt: skip
+            exact = bm.stem_clearance_m(rotor, np.array([spacing, 0.0]), 0.018)
+            row["exact_clearance_mm"] = 1e3 * float(exact)
+        out.append(row)
+    return sorted(
+        out, key=lambda r: (r["tine_count"], r["speed_m_per_s"], r["phase_pitch_fraction"])
+    )
 
 
 def best_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -96,42 +90,41 @@ def best_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def desync_damage(design: dict[str, float], plants: int) -> list[dict[str, Any]]:
-    """Drive the 0.45 m/s design at each paper speed with the spin clipped to the motor range."""
-    rig = rigs.load(RIG)
-    b = rig.blade
-    d = b.drive if b is not None else None
-    assert d is not None and d.spin_min_rad_per_s is not None and d.spin_max_rad_per_s is not None
-    assert rig.field.stem_radius_m is not None
-    spacing = 0.25
-    stems = np.stack([spacing * np.arange(1, plants + 1), np.zeros(plants)], axis=-1)
+def desync_damage(folder: Path) -> list[dict[str, Any]]:
+    """The 0.45 m/s design at each paper speed, from the stored desync study."""
+    frame = load_results(folder)[0].sort_values("option.forward_speed_m_per_s")
     out = []
-    for v in PAPER_SPEEDS:
-        sync = 2 * math.pi * v / (3 * spacing)
-        spin = min(max(sync, float(d.spin_min_rad_per_s)), float(d.spin_max_rad_per_s))
-        rotor = bm.TineRotor(
-            radius_m=design["radius_m"],
-            spin_rad_per_s=spin,
-            forward_speed_m_per_s=v,
-            phase_rad=design["phase_pitch_fraction"] * 2 * math.pi / 3,
-            tine_width_m=b.tine_width_m or 0.0,
-            tine_count=3,
-        )
-        clear = np.asarray(bm.stem_clearance_m(rotor, stems, rig.field.stem_radius_m or 0.0))
-        out.append(
-            {
-                "speed_m_per_s": v,
-                "spin_rpm": spin * RPM,
-                "synchronous_spin_rpm": sync * RPM,
-                "advance_per_tine_mm": 1e3 * 2 * math.pi * v / (3 * spin),
-                "stems_touched_fraction": float(np.mean(clear < 0.0)),
-                "stems_within_10mm_fraction": float(np.mean(clear < 0.010)),
-                "min_clearance_mm": 1e3 * float(clear.min()),
-                "paper_weeding_rate_percent": PAPER_TABLE2[v][0],
-                "paper_injury_rate_percent": PAPER_TABLE2[v][1],
-            }
-        )
+    for rec in frame.to_dict("records"):
+        v = round(float(rec["option.forward_speed_m_per_s"]), 6)
+        out.append({
+            "speed_m_per_s": v,
+            "spin_rpm": rec["spin_rad_per_s"] * RPM,
+            "synchronous_spin_rpm": rec["synchronous_spin_rad_per_s"] * RPM,
+            "advance_per_tine_mm": 1e3 * rec["advance_per_tine_m"],
+            "stems_touched_fraction": float(rec["stems_touched_fraction"]),
+            "stems_within_10mm_fraction": float(rec["stems_within_10mm_fraction"]),
+            "min_clearance_mm": 1e3 * rec["min_clearance_m"],
+            "paper_weeding_rate_percent": PAPER_TABLE2[v][0],
+            "paper_injury_rate_percent": PAPER_TABLE2[v][1],
+        })  # fmt: skip
     return out
+
+
+def run_studies(out: Path, *, quick: bool = False, progress: bool = True) -> dict[str, Any]:
+    """Run (or resume) both studies; return the rows, the best per case and the desync rows."""
+    sizes = QUICK if quick else {}
+    design = run_sized(HERE / "tine_design.study.toml", out / "sweeps" / "tine_design",
+                       sizes.get("tine_design"), progress=progress)  # fmt: skip
+    rows = feasibility(design)
+    best = best_rows(rows)
+    b45 = next(r for r in best if r["tine_count"] == 3 and r["speed_m_per_s"] == 0.45)
+    desync = run_sized(
+        HERE / "desync.study.toml", out / "sweeps" / "desync",
+        {**sizes.get("desync", {}), "blade.radius_mm": [b45["radius_mm"]],
+         "option.phase_pitch_fraction": [b45["phase_pitch_fraction"]]},
+        progress=progress,
+    )  # fmt: skip
+    return {"feasibility": rows, "best": best, "desync": desync_damage(desync)}
 
 
 def figure(rows: list[dict[str, Any]], damage: list[dict[str, Any]], path: Path) -> None:
@@ -166,53 +159,38 @@ def figure(rows: list[dict[str, Any]], damage: list[dict[str, Any]], path: Path)
     fig.savefig(path, dpi=110)
 
 
-def main() -> None:
-    jax.config.update("jax_enable_x64", True)  # solvers and their cross-check need float64
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="the paper's speeds and 3 tines only")
-    ap.add_argument("--out", default=str(HERE / "out"))
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="3 tines at 0.45 m/s only, 40 plants")
+    ap.add_argument("--out", type=Path, default=HERE / "out")
     ap.add_argument("--replot", action="store_true", help="redraw the figure from results.json")
-    args = ap.parse_args()
-    out = Path(args.out)
+    args = ap.parse_args(argv)
+    out = args.out
     out.mkdir(parents=True, exist_ok=True)
     if args.replot:
         saved = json.loads((out / "results.json").read_text())
         figure(saved["best"], saved["desync"], out / "speed_study.png")
-        return
+        return saved
     t0 = time.perf_counter()
-    speeds = list(PAPER_SPEEDS) if args.quick else [0.30, 0.35, 0.40, 0.45, 0.50, 0.55]
-    counts = [3] if args.quick else [2, 3, 4]
-    rows = feasibility(speeds, counts)
-    best = best_rows(rows)
-    b45 = next(r for r in best if r["tine_count"] == 3 and r["speed_m_per_s"] == 0.45)
-    design = {
-        "radius_m": b45["radius_mm"] / 1e3,
-        "phase_pitch_fraction": b45["phase_pitch_fraction"],
-    }
-    damage = desync_damage(design, plants=40 if args.quick else 200)
-    figure(best, damage, out / "speed_study.png")
-    result = {
-        "feasibility": rows,
-        "best": best,
-        "desync": damage,
-        "wall_s": time.perf_counter() - t0,
-    }
+    result = run_studies(out, quick=args.quick)
+    result["wall_s"] = time.perf_counter() - t0
+    figure(result["best"], result["desync"], out / "speed_study.png")
     (out / "results.json").write_text(json.dumps(result, indent=2) + "\n")
-    for r in best:
+    for r in result["best"]:
         print(
             f"v={r['speed_m_per_s']:.2f} N={r['tine_count']} {r['status']:<11} "
             f"sync {r['synchronous_spin_rpm']:5.1f} rpm  R {r['radius_mm']:6.1f} mm  "
             f"phase {r['phase_pitch_fraction']} lambda {r['speed_ratio']:.3f}  "
-            f"swept {r['swept_fraction']:.4f}  AL {r['al_status']} "
-            f"{r.get('al_vs_ipopt_rel', float('nan')):.1e}"
+            f"swept {r['swept_fraction']:.4f}"
         )
-    for d in damage:
+    for d in result["desync"]:
         print(
             f"v={d['speed_m_per_s']:.2f} spin {d['spin_rpm']:.1f} rpm (sync "
             f"{d['synchronous_spin_rpm']:.1f}) touched {100 * d['stems_touched_fraction']:.1f} % "
             f"within 10 mm {100 * d['stems_within_10mm_fraction']:.1f} %  paper injury "
             f"{d['paper_injury_rate_percent']} %"
         )
+    return result
 
 
 if __name__ == "__main__":

@@ -82,3 +82,5 @@ def options_with_defaults(
 
 # Registrations live beside the code they call, one module per study area; importing them here
 # fills the registry whenever a study names a host function.
+from wdopt.sweep import _host_plan as _host_plan  # noqa: E402  (Xiong 2017 planners)
+from wdopt.sweep import _host_tine as _host_tine  # noqa: E402  (Zhang 2025 tines)
