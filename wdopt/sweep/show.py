@@ -62,8 +62,10 @@ def _inputs_outputs(frame: Any, attrs: dict[str, Any]) -> tuple[list[str], list[
 
     study = tomllib.loads(attrs.get("study_text", ""))
     inputs = [v["path"] for v in study.get("variable", [])]
-    outputs = [o.get("name") or next(o[k] for k in ("model", "report", "design", "trial") if k in o)
-               for o in study.get("output", [])]  # fmt: skip
+    kinds = ("model", "report", "design", "trial", "host")
+    outputs = [
+        o.get("name") or next(o[k] for k in kinds if k in o) for o in study.get("output", [])
+    ]
     return [c for c in inputs if c in frame], [c for c in outputs if c in frame]
 
 
