@@ -67,8 +67,12 @@ def _raw(out_dir: str | Path) -> tuple[Any, dict[str, Any], list[str], list[str]
     d = Path(out_dir)
     if not (d / TABLE).is_file() and not (d / GRID).is_dir():
         load_results(d)  # raises the right error
-    raw: Any = zarr.open_group(str(d / RAW), mode="r")
-    attrs = dict(raw.attrs)
+    if (d / RAW).is_dir():
+        raw: Any = zarr.open_group(str(d / RAW), mode="r")
+        attrs = dict(raw.attrs)
+    else:  # the working store was deleted: read the results (in memory)
+        frame, attrs = load_results(d)
+        raw = _FrameStore(frame, attrs)
     study = tomllib.loads(attrs.get("study_text", ""))
     inputs = [v["path"] if isinstance(v["path"], str) else v["path"][0]
               for v in study.get("variable", [])]  # fmt: skip
@@ -76,6 +80,32 @@ def _raw(out_dir: str | Path) -> tuple[Any, dict[str, Any], list[str], list[str]
                for o in study.get("output", [])]  # fmt: skip
     rigs = [Path(r).stem for r in attrs.get("rig_files", {})]
     return raw, attrs, rigs, inputs, outputs
+
+
+class _Column(np.ndarray):
+    """A numpy column with the bits of a Zarr array's interface that the readers here use."""
+
+    @property
+    def chunks(self) -> tuple[int, ...]:
+        return (max(self.shape[0], 1),)
+
+    @property
+    def oindex(self) -> np.ndarray:
+        return np.asarray(self)
+
+
+class _FrameStore:
+    """A results table read back, looking like the flat store to :func:`summary` and plots."""
+
+    def __init__(self, frame: Any, attrs: dict[str, Any]) -> None:
+        study = tomllib.loads(attrs.get("study_text", ""))
+        paths = [v["path"] if isinstance(v["path"], str) else v["path"][0]
+                 for v in study.get("variable", [])]  # fmt: skip
+        self.columns = {c: frame[c].to_numpy() for c in frame.columns}
+        self.columns["inputs"] = frame[paths].to_numpy(float)
+
+    def __getitem__(self, name: str) -> _Column:
+        return np.asarray(self.columns[name]).view(_Column)
 
 
 def summary(out_dir: str | Path) -> dict[str, Any]:
