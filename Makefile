@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 OUT ?= out
 
-.PHONY: demo test test-fast lint pytest clean
+.PHONY: demo test test-fast lint pytest notebooks clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -31,6 +31,11 @@ test-fast: $(STAMP)
 	$(VENV)/bin/pytest -n 2 -q --durations=15 -m "not slow"
 
 test: lint pytest
+
+# Execute notebooks/*.ipynb in place at full size (outputs kept, for committing); the test suite
+# re-runs them at smoke size (tests/test_notebooks.py).
+notebooks: $(STAMP)
+	$(PY) notebooks/execute.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache .mypy_cache .ruff_cache

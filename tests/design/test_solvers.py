@@ -85,6 +85,27 @@ def test_sensitivities_match_closed_form_and_finite_differences():
     np.testing.assert_allclose((hi - lo) / (2 * eps), sens.dx_dp["c"], atol=1e-5)
 
 
+def test_sensitivities_of_an_optimum_held_by_duplicated_constraint_rows():
+    # One constraint written twice (as a builder writes it per crop row): both rows active, the
+    # KKT matrix with both is singular; the reduced system gives t* = t_max, dt*/dt_max = 1, and
+    # df/dt_max = -2 (30 deg - t_max) by the envelope theorem.
+    pb = Problem(
+        "dup", "dup", RIG,
+        (Variable("camera.tilt_deg", 0.0, 40.0), Variable("camera.mount_height_m", 1.0, 2.5)),
+        objective=lambda r, p: (tilt(r, p) - 30 * DEG) ** 2 + (height(r, p) - 2.0) ** 2,
+        constraints=(Constraint("tilt_max", lambda r, p: jnp.stack([tilt(r, p) - p["t_max"]] * 2),
+                                "<=", 0.0, unit="rad"),),
+        params={"t_max": 25 * DEG},
+    )  # fmt: skip
+    c = compile_problem(pb)
+    sol = al.solve(c)
+    assert sol.ok and sol.x_si[0] == pytest.approx(25 * DEG, rel=1e-7)
+    sens = sensitivities(c, sol)
+    assert sens.active_constraints == (0, 1)
+    np.testing.assert_allclose(sens.dx_dp["t_max"], [1.0, 0.0], atol=1e-6)
+    assert sens.dobjective_dp["t_max"] == pytest.approx(-2 * 5 * DEG, rel=1e-5)
+
+
 def test_batch_equals_sequential():
     c = compile_problem(plane_problem())
     cs = np.linspace(1.9, 2.6, 7)

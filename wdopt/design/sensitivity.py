@@ -46,10 +46,44 @@ def active_sets(c: Compiled, sol: Solution, *, tol: float = 1e-6) -> tuple[np.nd
     return active, on_bound
 
 
+def _independent_rows(
+    name: str, jac: np.ndarray, jp: np.ndarray, *, rtol: float = 1e-9
+) -> list[int]:
+    """Return a maximal set of active rows with linearly independent gradients in x.
+
+    Several active rows can be one constraint in effect: a builder that writes a constraint per
+    crop row (``latency_lead`` of ``camera_accuracy``) has identical rows when the rows see the
+    same geometry. Their multipliers are then not unique, yet d optimum / d parameter is, and the
+    rows kept give it (the Hessian of the Lagrangian still holds every active row's multiplier).
+    A row dependent in x but not in (x, p) would leave the active set as p moves: not regular.
+
+    Raises:
+        ValueError: a row dependent in x moves independently with the parameters.
+    """
+    keep: list[int] = []
+    scale = max(float(np.abs(jac).max(initial=0.0)), 1e-300)
+    both = np.hstack([jac, jp])
+    both_scale = max(float(np.abs(both).max(initial=0.0)), 1e-300)
+    for i in range(jac.shape[0]):
+        trial = [*keep, i]
+        if np.linalg.matrix_rank(jac[trial], tol=rtol * scale) == len(trial):
+            keep.append(i)
+            continue
+        if np.linalg.matrix_rank(both[trial], tol=rtol * both_scale) == len(trial):
+            raise ValueError(
+                f"{name}: active constraint rows are dependent in the variables but move apart "
+                f"with the parameters at the optimum: the optimum is not regular"
+            )
+    return keep
+
+
 def sensitivities(
     c: Compiled, sol: Solution, names: list[str] | None = None, *, tol: float = 1e-6
 ) -> Sensitivity:
     """Return the sensitivities of ``sol`` (a converged solution of ``c``) to its parameters.
+
+    Active rows with linearly dependent gradients (one constraint written once per crop row,
+    all rows alike) are reduced to an independent set first (:func:`_independent_rows`).
 
     Raises:
         ValueError: the solution did not converge, or the KKT matrix is singular (the optimum is
@@ -99,6 +133,8 @@ def sensitivities(
     cross = np.asarray(jax.jacfwd(jax.grad(lagrangian, argnums=0), argnums=1)(xf0, pvec0))
     jac = np.asarray(jax.jacfwd(cons, argnums=0)(xf0, pvec0)).reshape(-1, nf)
     jp = np.asarray(jax.jacfwd(cons, argnums=1)(xf0, pvec0)).reshape(-1, len(names))
+    keep = _independent_rows(c.problem.name, jac, jp)
+    jac, jp = jac[keep], jp[keep]
     m = jac.shape[0]
     kkt = np.block([[hess, jac.T], [jac, np.zeros((m, m))]])
     rhs = -np.vstack([cross.reshape(nf, len(names)), jp])
