@@ -376,3 +376,12 @@ def test_float32_model_outputs_agree_with_float64(tmp_path):
     assert not np.array_equal(a["gsd_top"], b["gsd_top"])  # computed in float32 indeed
     for col in ("gsd_top", "footprint_nearest_ahead_m"):
         assert np.allclose(a[col], b[col], rtol=2e-5, atol=1e-7)
+
+
+def test_resuming_a_finished_study_does_nothing(tmp_path):
+    study = study_file(tmp_path)
+    run_study(study, tmp_path / "o", progress=False)
+    before = (tmp_path / "o" / "results.zarr" / "zarr.json").stat().st_mtime_ns
+    s = run_study(study, tmp_path / "o", resume=True, progress=False)
+    assert s.chunks_run == 0 and s.chunks_resumed == 2 and s.status_counts == {0: 10}
+    assert (tmp_path / "o" / "results.zarr" / "zarr.json").stat().st_mtime_ns == before

@@ -20,7 +20,7 @@ import numpy as np
 
 from wdopt.sweep.evaluate import ChunkResult, Evaluator
 from wdopt.sweep.samplers import chunk_points
-from wdopt.sweep.store import RawStore, finalise, layout
+from wdopt.sweep.store import GRID, TABLE, RawStore, finalise, layout
 from wdopt.sweep.study import Study, StudyError, load_study
 
 _EVALUATORS: dict[tuple[str, int], Evaluator] = {}
@@ -137,8 +137,11 @@ def run_study(
             engine = _run_dask(study, pending, store_one, workers, dask_address)
     finally:
         bar.close()
-    results = finalise(study, out)
-    if study.sensitivity is not None:
+    results = out / (GRID if study.sampler == "grid" else TABLE)
+    finished = not pending and results.exists()  # a resume of a finished study: nothing to do
+    if not finished:
+        results = finalise(study, out)
+    if study.sensitivity is not None and not (finished and (out / "sensitivity.json").exists()):
         from wdopt.sweep.sensitivity_run import write_sensitivity
 
         write_sensitivity(study, out)

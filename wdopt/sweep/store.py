@@ -24,6 +24,7 @@ import json
 import math
 import os
 import platform
+import shutil
 import subprocess
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -218,7 +219,15 @@ def _write_grid(study: Study, raw: Any, attrs: dict[str, Any], path: Path) -> Pa
     if lead:
         coords["rig"] = _rig_names(study)
     ds = xr.Dataset(data, coords=coords, attrs={k: _attr(v) for k, v in attrs.items()})
-    ds.to_zarr(str(path), mode="w", consolidated=False)
+    # Written aside and renamed into place, so a run killed here leaves no half-written results
+    # (a resume writes them again) and a finished study's results are always whole.
+    tmp = path.with_suffix(".zarr.tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    ds.to_zarr(str(tmp), mode="w", consolidated=False)
+    if path.exists():
+        shutil.rmtree(path)
+    os.replace(tmp, path)
     return path
 
 
