@@ -385,3 +385,35 @@ def test_resuming_a_finished_study_does_nothing(tmp_path):
     s = run_study(study, tmp_path / "o", resume=True, progress=False)
     assert s.chunks_run == 0 and s.chunks_resumed == 2 and s.status_counts == {0: 10}
     assert (tmp_path / "o" / "results.zarr" / "zarr.json").stat().st_mtime_ns == before
+
+
+@pytest.mark.slow
+def test_design_outputs_start_from_the_problem_files_start_grid(tmp_path):
+    # Zhang's 4-tine design at 0.50 m/s, tine 0 across the row: from the rig's R = 120 mm the AL
+    # stops in a worse local optimum (96.7 mm); the problem file's start grid (90-150 mm) gives
+    # the optimum `wdopt optimise` and IPOPT find, R = 102.180 mm, swept fraction 0.30842.
+    (tmp_path / "z.toml").write_text(f"""
+[study]
+rig = "{ROOT / "rigs" / "zhang2025_corn.toml"}"
+[[variable]]
+path = "params.forward_speed_m_per_s"
+values = [0.5]
+[[variable]]
+path = "blade.tine_count"
+values = [4]
+[[variable]]
+path = "params.phase_pitch_fraction"
+values = [0.0]
+[[output]]
+name = "radius_mm"
+design = "tine_design"
+value = "blade.radius_mm"
+[[output]]
+name = "swept"
+design = "tine_design"
+""")
+    run_study(tmp_path / "z.toml", tmp_path / "z", progress=False)
+    ds = xr.open_zarr(tmp_path / "z" / "results.zarr", consolidated=False)
+    assert int(ds["status"].values.ravel()[0]) == 0
+    assert float(ds["radius_mm"].values.ravel()[0]) == pytest.approx(102.17981, rel=1e-4)
+    assert float(ds["swept"].values.ravel()[0]) == pytest.approx(0.3084173, rel=1e-4)

@@ -5,7 +5,8 @@
   ``jit(vmap(...))`` of all of them per rig (and per value of any static rig field swept, such
   as ``blade.tine_count``), on chunks padded to the study's chunk size so every chunk runs the same
   program; where JAX has several devices the chunk is sharded across them.
-- ``design`` outputs: one augmented-Lagrangian solve per sample, batched
+- ``design`` outputs: one augmented-Lagrangian solve per sample from the best point of the
+  problem's start grid at that sample's parameters (as ``wdopt optimise``), batched
   (:func:`wdopt.design.al.solve_batch`: a compiled loop of single solves, each member running its
   own iterations); ``params.*`` variables are the problem's parameters.
   The problem's discrete choices are not enumerated: the rig's values hold (sweep them as
@@ -108,6 +109,7 @@ class Evaluator:
                 raise StudyError(f"{study.source}: [[output]] host: {exc}") from None
         self._model_fns: dict[tuple[float, ...], Callable[[np.ndarray], np.ndarray]] = {}
         self._design: dict[tuple[str, tuple[float, ...]], Any] = {}
+        self._start_programs: dict[tuple[str, tuple[float, ...]], Any] = {}
         if self.models:
             from wdopt.sweep.functions import sweep_function
 
@@ -282,6 +284,46 @@ class Evaluator:
             self._design[name, key] = compile_problem(problem)
         return self._design[name, key]
 
+    def _starts(self, name: str, key: tuple[float, ...], c: Any, params: dict[str, Any]) -> Any:
+        """Each sample's start, (B, n) SI: the best point of the problem's start grid at the
+        sample's parameters (least inequality violation, then objective), as ``wdopt optimise``
+        starts (:func:`wdopt.design.optimise.start_point`); the rig's design without a grid."""
+        import itertools
+
+        import jax
+        import jax.numpy as jnp
+
+        from wdopt.design.problem import initial_values_si
+
+        spec = self.specs[name]
+        x0 = initial_values_si(c.problem.rig, c.resolved)
+        b = len(next(iter(params.values())))
+        if not spec.starts:
+            return np.repeat(x0[None, :], b, axis=0)
+        index = {rv.variable.path: i for i, rv in enumerate(c.resolved)}
+        names = list(spec.starts)
+        combos = np.array(list(itertools.product(*(spec.starts[n] for n in names))), float)
+        grid = np.repeat(x0[None, :], len(combos), axis=0)
+        for j, n in enumerate(names):
+            grid[:, index[n]] = combos[:, j] * c.resolved[index[n]].factor
+        if (name, key) not in self._start_programs:
+
+            def one(xg: jax.Array, p: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
+                return c.f(xg, p), c.g(xg, p)
+
+            inner = jax.vmap(one, in_axes=(0, None))  # over the grid
+            self._start_programs[name, key] = jax.jit(jax.vmap(inner, in_axes=(None, 0)))
+        base = c.params()
+        pb = {k: jnp.asarray(params.get(k, np.full(b, float(v))), float) for k, v in base.items()}
+        f, g = (np.asarray(a) for a in self._start_programs[name, key](jnp.asarray(grid), pb))
+        viol = np.max(np.maximum(g, 0.0), axis=2) if g.shape[2] else np.zeros(f.shape)
+        ok = np.isfinite(f) & np.isfinite(viol)
+        starts = np.repeat(x0[None, :], b, axis=0)
+        for m in np.flatnonzero(ok.any(axis=1)):
+            cand = np.flatnonzero(ok[m])
+            starts[m] = grid[min(cand, key=lambda i: (viol[m, i], f[m, i]))]
+        return starts
+
     def _eval_designs(self, x: np.ndarray, out: ChunkResult) -> None:
         from wdopt._units import si_name
         from wdopt.design.al import solve_batch
@@ -298,7 +340,8 @@ class Evaluator:
                     if not params:  # static variables only: batch the first parameter as is
                         first, value = next(iter(c.problem.params.items()))
                         params = {first: np.full(xs.shape[0], float(value))}
-                    res = solve_batch(c, params, settings=self.specs[name].solver)
+                    x0 = self._starts(name, key, c, params)
+                    res = solve_batch(c, params, x0_si=x0, settings=self.specs[name].solver)
                 except Exception as exc:
                     out.status[rows] = ERROR
                     out.errors.append(f"design {name} at {self._where(x[rows][0])}: {exc}")
