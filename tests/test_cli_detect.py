@@ -1,6 +1,7 @@
 """`wdopt detect`: synthetic frames through each rig's pipeline, outputs on disk, bad images."""
 
 import json
+import sys
 from pathlib import Path
 
 import cv2
@@ -108,3 +109,47 @@ def test_detect_needs_a_camera_and_a_pipeline(capsys, tmp_path, li_frame):
     no_vision.write_text(text[: text.index("[vision]")])
     code, _, err = run(capsys, "detect", "--rig", str(no_vision), li_frame[0])
     assert code == 2 and "no [vision] section" in err
+
+
+@pytest.fixture(scope="module")
+def xiong_frame(tmp_path_factory):
+    rig = rigs.load(RIGS / "xiong2017_laser.toml")
+    plants = [synthetic.GroundPlant(0.0, 0.1, 0.05, lobes=4),
+              synthetic.GroundPlant(0.08, -0.15, 0.01, cls="weed")]  # fmt: skip
+    img, labels = synthetic.render(rig.camera, plants, seed=2)
+    path = tmp_path_factory.mktemp("frames") / "xc.png"
+    cv2.imwrite(str(path), img)
+    return str(path), labels
+
+
+def test_detect_class_masks_by_the_rig_and_by_separator(capsys, tmp_path, xiong_frame, li_frame):
+    path, labels = xiong_frame
+    xiong = str(RIGS / "xiong2017_laser.toml")
+    code, _, err = run(capsys, "detect", "--rig", xiong, path, "--class-masks", str(tmp_path / "c"))
+    assert code == 0, err
+    mask = cv2.imread(str(tmp_path / "c" / "xc.png"), cv2.IMREAD_UNCHANGED)
+    assert mask.shape == labels.shape and mask.dtype == np.uint8
+    assert set(np.unique(mask)) == {0, 1, 2}
+    assert np.mean(mask[labels == 1] == 2) > 0.97 and np.mean(mask[labels == 2] == 1) > 0.97
+    # Another pipeline's classical rule on this rig's images: Zhang's erosion drops the weed too.
+    code, _, err = run(capsys, "detect", "--rig", xiong, path, "--class-masks",
+                       str(tmp_path / "z"), "--separator", "zhang2025")  # fmt: skip
+    assert code == 0, err
+    z = cv2.imread(str(tmp_path / "z" / "xc.png"), cv2.IMREAD_UNCHANGED)
+    assert z.shape == labels.shape and np.mean(z[labels == 1] == 2) > 0.97
+    # Li's pipeline has no separator of its own: it must be named.
+    li = str(RIGS / "li2015_intrarow.toml")
+    code, _, err = run(capsys, "detect", "--rig", li, li_frame[0], "--class-masks", str(tmp_path))
+    assert code == 2 and "--separator" in err
+
+
+def test_detect_bad_or_unavailable_separator_exits_2(capsys, tmp_path, xiong_frame, monkeypatch):
+    path, _ = xiong_frame
+    xiong = str(RIGS / "xiong2017_laser.toml")
+    code, _, err = run(capsys, "detect", "--rig", xiong, path, "--class-masks", str(tmp_path),
+                       "--separator", "unet")  # fmt: skip
+    assert code == 2 and "['xiong2017', 'zhang2025', 'learned']" in err and "'unet'" in err
+    monkeypatch.setitem(sys.modules, "wdopt.vision.learned.cache", None)
+    code, _, err = run(capsys, "detect", "--rig", xiong, path, "--class-masks", str(tmp_path),
+                       "--separator", "learned")  # fmt: skip
+    assert code == 2 and "wdopt.vision.learned" in err

@@ -15,6 +15,7 @@ _INPUT_ERRORS = (
     ("wdopt.design.problem", "ProblemError"),
     ("wdopt.plan.targets", "TargetsError"),
     ("wdopt.sweep.study", "StudyError"),
+    ("wdopt.vision.separators", "SeparatorUnavailableError"),
 )
 
 

@@ -123,6 +123,16 @@ def _add_detect(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overlay", metavar="DIR", help="write images with the detections drawn")
     p.add_argument("--masks", metavar="DIR", help="write plant masks (PNG, 255 = plant)")
     p.add_argument(
+        "--class-masks",
+        metavar="DIR",
+        help="write class masks (PNG, same size: 0 soil, 1 weed, 2 crop) by the rig's separator",
+    )
+    p.add_argument(
+        "--separator",
+        metavar="NAME",
+        help="crop/weed separator instead of the rig's: xiong2017, zhang2025 or learned",
+    )
+    p.add_argument(
         "--repeat",
         type=positive_int,
         default=1,

@@ -1,4 +1,5 @@
-"""``wdopt detect``: run the rig's vision pipeline on images; write overlays and masks."""
+"""``wdopt detect``: run the rig's vision pipeline on images; write overlays, masks and class
+masks (0 soil / 1 weed / 2 crop, by the rig's separator or ``--separator``)."""
 
 from __future__ import annotations
 
@@ -21,19 +22,17 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from wdopt import rigs
-    from wdopt.vision import build_pipeline
+    from wdopt.vision.separators import class_mask
 
     rig = rigs.load(args.rig)
     if rig.camera is None:
         raise CliError(f"{args.rig}: the rig has no [camera] section")
-    try:
-        pipe = build_pipeline(rig)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    pipe, classes = _pipelines(rig, args)
     stems = [Path(p).stem for p in args.images]
-    if (args.overlay or args.masks) and len(set(stems)) != len(stems):
-        raise CliError("--overlay/--masks name outputs after the images: two images share a name")
-    for folder in (args.overlay, args.masks):
+    if (args.overlay or args.masks or args.class_masks) and len(set(stems)) != len(stems):
+        raise CliError("--overlay/--masks/--class-masks name outputs after the images: two "
+                       "images share a name")  # fmt: skip
+    for folder in (args.overlay, args.masks, args.class_masks):
         if folder:
             Path(folder).mkdir(parents=True, exist_ok=True)
     results: list[dict[str, Any]] = []
@@ -63,6 +62,10 @@ def run(args: argparse.Namespace) -> int:
             failed += 1
         if args.masks and res.status != "bad_frame":
             cv2.imwrite(str(Path(args.masks) / f"{stem}.png"), pipe.plant_mask(frame))
+        if classes is not None and res.status != "bad_frame":
+            name, owner = classes
+            out = class_mask(name, frame, owner)
+            cv2.imwrite(str(Path(args.class_masks) / f"{stem}.png"), out)
         if args.overlay:
             cv2.imwrite(str(Path(args.overlay) / f"{stem}.png"), draw_overlay(frame, entry))
         results.append(entry)
@@ -74,3 +77,56 @@ def run(args: argparse.Namespace) -> int:
             for w in r.get("warnings", []):
                 print(f"  warning: {w}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def _pipelines(rig: Any, args: argparse.Namespace) -> tuple[Any, tuple[str, Any] | None]:
+    """Return the rig's pipeline (with ``--separator`` where it can take it) and, for
+    ``--class-masks``, the separator's name and the pipeline (or segmenter holder) it runs on.
+
+    Raises:
+        CliError: an unknown separator, one the rig cannot use, or "learned" unavailable.
+    """
+    from types import SimpleNamespace
+
+    from wdopt.vision import build_pipeline
+    from wdopt.vision.separators import (
+        CLASSICAL,
+        NEEDS,
+        SEPARATOR_NAMES,
+        SeparatorUnavailableError,
+        check_separator,
+        learned_segmenter,
+    )
+
+    vision = rig.vision
+    own = vision.pipeline if vision is not None else None
+    name = args.separator or (vision.separator if vision is not None else None)
+    if name is None and own in CLASSICAL:
+        name = own
+    if name is not None and name not in SEPARATOR_NAMES:
+        raise CliError(f"--separator must be one of {list(SEPARATOR_NAMES)}, got {name!r}")
+    try:
+        extra: dict[str, Any] = {}
+        if args.separator and own is not None:
+            try:
+                check_separator(args.separator, pipeline=own)
+                extra["separator"] = args.separator
+            except ValueError:
+                pass  # another pipeline's rule: it makes the class masks only
+        pipe = build_pipeline(rig, **extra)
+        if not args.class_masks:
+            return pipe, None
+        if name is None:
+            raise CliError(f"{args.rig}: pipeline {own!r} has no crop/weed separator; name one "
+                           f"with --separator ({', '.join(SEPARATOR_NAMES)})")  # fmt: skip
+        need = NEEDS[name]
+        if need is None:  # learned: the pipeline's segmenter, else the default one (once)
+            owner = pipe if getattr(pipe, "learned", None) is not None else SimpleNamespace(
+                learned=learned_segmenter())  # fmt: skip
+        elif need == own:
+            owner = pipe
+        else:
+            owner = build_pipeline(rig, pipeline=need, rig_vision=False)
+    except (ValueError, SeparatorUnavailableError) as exc:
+        raise CliError(str(exc)) from None
+    return pipe, (name, owner)

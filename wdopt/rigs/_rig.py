@@ -50,12 +50,14 @@ class Control(eqx.Module):
 
 
 class Vision(eqx.Module):
-    """Which vision pipeline processes the rig's frames, and its colour index and threshold."""
+    """Which vision pipeline processes the rig's frames, its colour index and threshold, and its
+    crop/weed separator (None: the pipeline's classical rule)."""
 
     pipeline: str = eqx.field(static=True)
     index: str | None = eqx.field(static=True, default=None)
     threshold: str | None = eqx.field(static=True, default=None)
     threshold_value: float | None = eqx.field(static=True, default=None)
+    separator: str | None = eqx.field(static=True, default=None)
 
 
 class Laser(eqx.Module):

@@ -194,6 +194,9 @@ SECTIONS: tuple[Section, ...] = (
             _opt("index", kind="str", choices=("mexg", "exg", "exgr")),
             _opt("threshold", kind="str", choices=("auto", "otsu", "otsu-nonzero", "fixed")),
             _opt("threshold_value"),
+            # The crop/weed separator (wdopt.vision.separators), checked against the pipeline
+            # when one is built; absent = the pipeline's classical rule.
+            _opt("separator", kind="str"),
         ),
     ),
     Section(

@@ -6,9 +6,12 @@
 (:class:`GroundMapper`). ``ops`` holds the shared OpenCV steps (colour index, threshold, plant
 mask); ``evaluate`` scores a crop/weed separation against labelled masks. ``synthetic`` renders
 frames with known plants for tests and benchmarks (imported on its own, not re-exported).
+``separators`` maps a crop/weed separator's name (a rig's ``[vision] separator``) to a function
+frame -> class mask (0 soil, 1 weed, 2 crop).
 """
 
 from wdopt.vision import ops as ops
+from wdopt.vision import separators as separators
 from wdopt.vision.evaluate import SeparationScores as SeparationScores
 from wdopt.vision.evaluate import carrotweed_names as carrotweed_names
 from wdopt.vision.evaluate import evaluate_carrotweed as evaluate_carrotweed

@@ -46,6 +46,9 @@ class Xiong2017Options:
             touching nothing is classed by ``shape_rule`` on (solidity, compactness).
         shape_rule: the rule for ``isolated_by="shape"``.
         mapper_capacity: pixels per compiled GroundMapper call (more go in chunks).
+        separator: the crop/weed separation step: None or "xiong2017" (default): the erosion and
+            dilation above; "learned": the classes of the learned segmenter's class mask
+            (:mod:`wdopt.vision.separators`), which replaces steps 3-4.
     """
 
     segmentation: Segmentation = "auto"
@@ -63,6 +66,7 @@ class Xiong2017Options:
     isolated_by: Literal["morphology", "shape"] = "morphology"
     shape_rule: ShapeRule = field(default_factory=ShapeRule)
     mapper_capacity: int = 128
+    separator: str | None = None
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -91,6 +95,13 @@ class Xiong2017Options:
             raise bad("isolated_by", "must be 'morphology' or 'shape'")
         if self.mapper_capacity < 1:
             raise bad("mapper_capacity", "must be >= 1")
+        if self.separator not in (None, "xiong2017", "learned"):
+            raise bad("separator", "must be None, 'xiong2017' or 'learned'")
+
+    @property
+    def uses_learned(self) -> bool:
+        """Whether the crop/weed classes come from the learned segmenter."""
+        return self.separator == "learned"
 
     @property
     def uses_hsv(self) -> bool:

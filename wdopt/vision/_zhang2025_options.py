@@ -58,6 +58,9 @@ class Zhang2025Options:
         reuse_stem_within_m: a whole region whose centroid lies this close to a stored stem's
             centroid is that plant seen again unchanged: its stem is kept and the thinning
             skipped (most plants sit in the overlap of two frames); 0 recomputes every time.
+        separator: the crop/weed step: None or "zhang2025" (default): the weed erosion above;
+            "learned": the stems are found on the learned segmenter's crop pixels
+            (:mod:`wdopt.vision.separators`), with no weed erosion.
     """
 
     overlap: float = 0.4
@@ -84,8 +87,12 @@ class Zhang2025Options:
     max_plant_length_m: float = 0.25
     merge_radius_m: float = 0.08
     reuse_stem_within_m: float = 0.001
+    separator: str | None = None
 
     def __post_init__(self) -> None:
+        if self.separator not in (None, "zhang2025", "learned"):
+            raise ValueError(f"separator must be None, 'zhang2025' or 'learned', "
+                             f"got {self.separator!r}")  # fmt: skip
         if not 0.0 <= self.overlap < 1.0:
             raise ValueError(f"overlap must be in [0, 1), got {self.overlap}")
         if not 0.0 < self.sift_scale <= 1.0:

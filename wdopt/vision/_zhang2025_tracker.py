@@ -12,6 +12,7 @@ between consecutive stems (eq. 17).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -67,7 +68,7 @@ class PlantTracker:
     def __init__(
         self,
         strip: Strip,
-        masker: PlantMasker,
+        masker: PlantMasker | Callable[[np.ndarray], tuple[np.ndarray, float]],
         finder: StemFinder,
         mapper: GroundMapper,
         *,

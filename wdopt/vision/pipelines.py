@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from wdopt.vision.frame import FrameResult
 from wdopt.vision.li2015 import Li2015Options, Li2015Pipeline
+from wdopt.vision.separators import check_separator
 from wdopt.vision.xiong2017 import Xiong2017Options, Xiong2017Pipeline
 from wdopt.vision.zhang2025 import Zhang2025Options, Zhang2025Pipeline
 
@@ -30,16 +31,23 @@ _REGISTRY: dict[str, tuple[Any, Any]] = {
 PIPELINES: tuple[str, ...] = tuple(_REGISTRY)
 
 
-def build_pipeline(rig: Rig, *, pipeline: str | None = None, **options: Any) -> Any:
-    """Return the pipeline the rig names (or ``pipeline``), with the rig's index and threshold.
+def build_pipeline(
+    rig: Rig, *, pipeline: str | None = None, rig_vision: bool = True, **options: Any
+) -> Any:
+    """Return the pipeline the rig names (or ``pipeline``), with the rig's index, threshold and
+    separator.
 
     Args:
         rig: a loaded rig with [camera] (and [vision], else ``pipeline`` is required).
         pipeline: override the rig's pipeline name.
+        rig_vision: take index, threshold and separator from the rig's [vision] (False: the
+            pipeline's own defaults, for running another pipeline's rule on the rig's camera).
         options: further option fields of that pipeline's options dataclass.
 
     Raises:
-        ValueError: no pipeline named, an unknown one, or an unknown option.
+        ValueError: no pipeline named, an unknown one, an unknown option, or a separator the
+            pipeline cannot use.
+        SeparatorUnavailableError: the separator is "learned" and its package is missing.
     """
     name = pipeline or (rig.vision.pipeline if rig.vision else None)
     if name is None:
@@ -49,12 +57,15 @@ def build_pipeline(rig: Rig, *, pipeline: str | None = None, **options: Any) -> 
         raise ValueError(f"{where} must be one of {list(PIPELINES)}, got {name!r}")
     cls, opts_cls = _REGISTRY[name]
     settings: dict[str, Any] = {}
-    if rig.vision is not None:
-        for key in ("index", "threshold", "threshold_value"):
+    if rig.vision is not None and rig_vision:
+        for key in ("index", "threshold", "threshold_value", "separator"):
             value = getattr(rig.vision, key)
             if value is not None:
                 settings[key] = value
     settings.update(options)
+    if settings.get("separator") is not None:
+        where = f"{rig.source}: [vision] separator" if "separator" not in options else "separator"
+        check_separator(settings["separator"], pipeline=name, where=where)
     known = {f.name for f in dataclasses.fields(opts_cls)}
     unknown = sorted(set(settings) - known)
     if unknown:

@@ -55,6 +55,7 @@ from wdopt.vision.frame import (
     Status,
     scaled_camera,
 )
+from wdopt.vision.separators import learned_classes, learned_segmenter
 
 if TYPE_CHECKING:
     from wdopt.rigs import Rig
@@ -138,6 +139,7 @@ class Xiong2017Pipeline:
         self._hsv = (
             HsvMasker(self.options.hsv) if self.options.uses_hsv and self.options.hsv else None
         )
+        self.learned = learned_segmenter() if self.options.uses_learned else None
         self._build(camera)
 
     @classmethod
@@ -191,7 +193,13 @@ class Xiong2017Pipeline:
         """Return :meth:`process`'s result and copies of the masks (None for a bad frame)."""
         return self._run(frame_bgr, keep_masks=True)
 
-    def _run(self, frame_bgr: object, *, keep_masks: bool) -> tuple[FrameResult, XiongMasks | None]:
+    def analyse_classical(self, frame_bgr: object) -> tuple[FrameResult, XiongMasks | None]:
+        """:meth:`analyse` by the classical separation, whatever ``options.separator`` says."""
+        return self._run(frame_bgr, keep_masks=True, classical=True)
+
+    def _run(
+        self, frame_bgr: object, *, keep_masks: bool, classical: bool = False
+    ) -> tuple[FrameResult, XiongMasks | None]:
         try:
             bgr = ops.check_frame(frame_bgr)
         except ops.FrameError as exc:
@@ -204,6 +212,8 @@ class Xiong2017Pipeline:
                 if (h, w) in self._sizes
                 else scaled_camera(self._rig_camera, w, h)
             )
+        if self.learned is not None and not classical:
+            return self._run_learned(bgr, keep_masks=keep_masks)
         o, sep = self.options, self._sep
         plant = sep.clean(self._raw_mask(bgr), median_px=o.median_px, fill_holes=o.fill_holes)
         if not cv2.countNonZero(plant):
@@ -261,6 +271,40 @@ class Xiong2017Pipeline:
         result = FrameResult(status, plants, outputs, mask=plant.copy())
         masks = self._final_masks(radius, dilation) if keep_masks else None
         return result, masks
+
+    def _run_learned(
+        self, bgr: np.ndarray, *, keep_masks: bool
+    ) -> tuple[FrameResult, XiongMasks | None]:
+        """Steps 3-4 replaced by the learned class mask: its crop and weed pixels' objects."""
+        assert self.learned is not None
+        classes = learned_classes(bgr, self)
+        sep = self._sep
+        np.copyto(sep.plant, (classes > 0).view(np.uint8) * np.uint8(255))
+        crop = (classes == 2).view(np.uint8) * np.uint8(255)
+        weed = (classes == 1).view(np.uint8) * np.uint8(255)
+        objects = _describe(find_objects(crop, self._min_area_px), "crop")
+        objects += _describe(find_objects(weed, self._min_area_px), "weed")
+        plants = self._plants(objects)
+        n_crop = sum(p.cls == "crop" for p in plants)
+        outputs = _counts(n_crop, len(plants) - n_crop, 0.0, 0.0, self.metres_per_px, auto=False)
+        outputs["separator"] = "learned"
+        status: Status = "ok" if plants else "no_plants"
+        result = FrameResult(status, plants, outputs, mask=sep.plant.copy())
+        if not keep_masks:
+            return result, None
+        m = math.ceil(self._min_area_px)
+        return result, XiongMasks(sep.plant.copy(), ops.remove_small(crop, m),
+                                  ops.remove_small(weed, m), 0.0, 0.0)  # fmt: skip
+
+    def _plants(self, objects: list[_Obj]) -> tuple[Plant, ...]:
+        if not objects:
+            return ()
+        ground = self.mapper(np.array([[ob.u, ob.v] for ob in objects]))
+        return tuple(
+            Plant(ob.u, ob.v, float(g[0]), float(g[1]), ob.area, ob.cls,
+                  {"solidity": ob.solidity, "compactness": ob.compactness})
+            for ob, g in zip(objects, ground, strict=True)
+        )  # fmt: skip
 
     def _classify_isolated(self, objects: list[_Obj]) -> list[_Obj]:
         """Replace the pieces of every plant that touches nothing by the whole plant, classed by

@@ -55,6 +55,7 @@ module runs them per frame.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -87,8 +88,24 @@ from wdopt.vision._zhang2025_tracker import PlantTracker
 from wdopt.vision._zhang2025_trigger import DistanceTrigger as DistanceTrigger
 from wdopt.vision._zhang2025_trigger import TriggerDecision as TriggerDecision
 from wdopt.vision.frame import FrameResult, GroundMapper, scaled_camera
+from wdopt.vision.separators import learned_classes, learned_segmenter
 
 Fallback = Literal["odometry", "nominal"]
+
+
+class _LearnedCropMasker:
+    """The mask step for ``separator="learned"``: the crop pixels (255) of the class mask."""
+
+    def __init__(self, segmenter: Any) -> None:
+        self.segmenter = segmenter
+
+    def __call__(self, bgr: np.ndarray) -> tuple[np.ndarray, float]:
+        classes = learned_classes(np.ascontiguousarray(bgr), self)
+        return (classes == 2).astype(np.uint8) * np.uint8(255), math.nan
+
+    @property
+    def learned(self) -> Any:
+        return self.segmenter
 
 
 @dataclass
@@ -101,7 +118,8 @@ class _Setup:
     extractor: FeatureExtractor
     registrar: Registrar
     strip: Strip
-    masker: PlantMasker
+    masker: PlantMasker | _LearnedCropMasker
+    classical_masker: PlantMasker
     finder: StemFinder
     centre_px: np.ndarray
     centre_ground: np.ndarray
@@ -129,6 +147,7 @@ class Zhang2025Pipeline:
         self.rig_camera = camera
         self.options = options or Zhang2025Options()
         self.faults = 0
+        self.learned = learned_segmenter() if self.options.separator == "learned" else None
         self._setup = self._build(camera)
         self.reset()
 
@@ -183,7 +202,12 @@ class Zhang2025Pipeline:
             min_area_px=max(round(o.min_area_m2 / gsd_m**2), 1),
             erosion_radius_px=round(o.weed_erosion_radius_m / gsd_m),
         )  # fmt: skip
-        masker, finder = PlantMasker(mask), StemFinder(mask)
+        classical = PlantMasker(mask)
+        masker: PlantMasker | _LearnedCropMasker = classical
+        finder = StemFinder(mask)
+        if self.learned is not None:  # crops from the class mask: no weed erosion
+            masker = _LearnedCropMasker(self.learned)
+            finder = StemFinder(dataclasses.replace(mask, erosion_radius_px=0))
         tracker = PlantTracker(
             strip, masker, finder, mapper, centre_px=centre[0], centre_ground=centre_ground,
             margin_px=margin, merge_radius_m=o.merge_radius_m,
@@ -192,7 +216,7 @@ class Zhang2025Pipeline:
         return _Setup(
             camera=cam, mapper=mapper, ground_from_image=g,
             extractor=FeatureExtractor(stitch, w, h), registrar=Registrar(stitch, g), strip=strip,
-            masker=masker, finder=finder, centre_px=centre[0],
+            masker=masker, classical_masker=classical, finder=finder, centre_px=centre[0],
             centre_ground=centre_ground, footprint_length_m=length,
             nominal_step_m=(1.0 - o.overlap) * length, margin_px=margin, gsd_m=gsd_m,
             undistort=undistort,
@@ -249,8 +273,21 @@ class Zhang2025Pipeline:
         su = self._setup
         if (w, h) != su.strip.frame_size:
             su = self._build(scaled_camera(self.rig_camera, w, h))
+        if self.learned is not None:
+            return (learned_classes(frame, self) > 0).astype(np.uint8) * np.uint8(255)
         mask, _ = su.masker(frame)
         return mask.copy()
+
+    def classical_plant_mask(self, frame_bgr: np.ndarray) -> tuple[np.ndarray, MaskSettings]:
+        """Return the classical Fig. 6 plant mask of one frame (a copy) and its pixel settings,
+        whatever ``options.separator`` says. Raises ops.FrameError on a bad frame."""
+        frame = ops.check_frame(frame_bgr)
+        h, w = frame.shape[:2]
+        su = self._setup
+        if (w, h) != su.strip.frame_size:
+            su = self._build(scaled_camera(self.rig_camera, w, h))
+        mask, _ = su.classical_masker(frame)
+        return mask.copy(), su.classical_masker.settings
 
     def process(self, frame_bgr: object, *, odometry_m: float | None = None) -> FrameResult:
         """Stitch one new frame into the strip and return the stems held in it.
