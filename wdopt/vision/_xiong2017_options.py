@@ -14,6 +14,8 @@ from wdopt.vision._xiong2017_colour import HsvColourModel
 from wdopt.vision._xiong2017_shape import ShapeRule
 
 Segmentation = Literal["auto", "hsv", "index"]
+#: ``index`` values: the fixed indices of :mod:`wdopt.vision.ops`, or "fitted" (a JSON file).
+XIONG_INDICES: tuple[str, ...] = (*ops.INDICES, "fitted")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -26,6 +28,9 @@ class Xiong2017Options:
             ``threshold``, ``threshold_value``), or "auto" (default): "hsv" if ``hsv`` is set.
         hsv: the trained colour model (:func:`train_hsv_from_points` / ``_from_mask``).
         index, threshold, threshold_value: the colour index path; default Li's M > 0.
+            ``index="fitted"``: the :class:`~wdopt.vision.fitted_index.FittedIndex` saved as JSON
+            at ``fitted_index_path`` (its own threshold; ``threshold`` is then not used).
+        fitted_index_path: the JSON file of ``index="fitted"``.
         median_px: median filter side, pixels (it removes pixel noise, so it is not a ground
             length); 3 = MATLAB medfilt2's default; 1 = off.
         fill_holes: fill holes of the filtered mask (MATLAB imfill "holes"), as the paper.
@@ -50,7 +55,8 @@ class Xiong2017Options:
 
     segmentation: Segmentation = "auto"
     hsv: HsvColourModel | None = None
-    index: ops.Index = "mexg"
+    index: ops.Index | Literal["fitted"] = "mexg"
+    fitted_index_path: str | None = None
     threshold: ops.Threshold = "auto"
     threshold_value: float = 0.0
     median_px: int = 3
@@ -72,8 +78,10 @@ class Xiong2017Options:
             raise bad("segmentation", "must be 'auto', 'hsv' or 'index'")
         if self.segmentation == "hsv" and self.hsv is None:
             raise bad("hsv", "must be a trained HsvColourModel when segmentation='hsv'")
-        if self.index not in ops.INDICES:
-            raise bad("index", f"must be one of {list(ops.INDICES)}")
+        if self.index not in XIONG_INDICES:
+            raise bad("index", f"must be one of {list(XIONG_INDICES)}")
+        if self.index == "fitted" and not self.fitted_index_path:
+            raise bad("fitted_index_path", "must name a FittedIndex JSON file when index='fitted'")
         if self.threshold not in ops.THRESHOLDS:
             raise bad("threshold", f"must be one of {list(ops.THRESHOLDS)}")
         if self.median_px < 1 or self.median_px % 2 == 0:

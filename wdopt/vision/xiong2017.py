@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, cast
 
 import cv2
 import jax.numpy as jnp
@@ -47,6 +47,7 @@ from wdopt.vision._xiong2017_shape import ShapeRule as ShapeRule
 from wdopt.vision._xiong2017_shape import contour_descriptors
 from wdopt.vision._xiong2017_shape import fit_shape_rule as fit_shape_rule
 from wdopt.vision._xiong2017_shape import mask_descriptors as mask_descriptors
+from wdopt.vision.fitted_index import FittedIndex
 from wdopt.vision.frame import (
     FrameResult,
     GroundMapper,
@@ -138,6 +139,13 @@ class Xiong2017Pipeline:
         self._hsv = (
             HsvMasker(self.options.hsv) if self.options.uses_hsv and self.options.hsv else None
         )
+        self._fitted = (
+            FittedIndex.load(self.options.fitted_index_path)
+            if self.options.index == "fitted"
+            and self._hsv is None
+            and self.options.fitted_index_path
+            else None
+        )
         self._build(camera)
 
     @classmethod
@@ -165,8 +173,14 @@ class Xiong2017Pipeline:
         o = self.options
         if self._hsv is not None:
             return self._hsv(bgr, out=self._raw)
+        if self._fitted is not None:
+            return self._fitted.apply(bgr, out=self._raw)
         return ops.plant_mask(
-            bgr, index=o.index, threshold=o.threshold, value=o.threshold_value, out=self._raw
+            bgr,
+            index=cast(ops.Index, o.index),
+            threshold=o.threshold,
+            value=o.threshold_value,
+            out=self._raw,
         )
 
     def process(self, frame_bgr: object) -> FrameResult:
