@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import demo, detect, optimise, plan, rig, run, sweep, trial
+from . import demo, detect, optimise, plan, rig, run, sweep, train_segmenter, trial
 
 _EPILOG = (
     "Compiled JAX programs are cached in $WDOPT_CACHE_DIR/jax (default "
@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     _add_trial(sub)
     _add_sweep(sub)
+    _add_train_segmenter(sub)
     return parser
 
 
@@ -247,3 +248,24 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true", help="show: summary only")
     p.add_argument("--json", action="store_true", help="show: the summary as JSON")
     p.set_defaults(func=sweep.run)
+
+
+def _add_train_segmenter(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train-segmenter",
+        help="train the learned crop/weed segmenter on labelled images",
+        description="Train the learned segmenter (wdopt.vision.learned) on a carrotweed-style "
+        "folder (images/*.png BGR, class_masks/*.png 0 soil / 1 weed / 2 crop); write MODEL, "
+        "MODEL.json (its config) and MODEL.curve.png (the learning curve). The default model "
+        "lives in $WDOPT_CACHE_DIR/segmenter/carrotweed.pt.",
+    )
+    p.add_argument("--data", required=True, metavar="DIR", help="the carrotweed-style folder")
+    p.add_argument("--out", required=True, metavar="MODEL", help="weights file to write (.pt)")
+    p.add_argument("--epochs", type=positive_int, default=40,
+                   help="epochs of 20 batches (default 40: minutes on 2 CPU cores)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same model)")
+    p.add_argument("--folds-out", metavar="DIR",
+                   help="hold out one image fold (listed in DIR/fold0.txt) and score it "
+                   "after each epoch")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=train_segmenter.run)

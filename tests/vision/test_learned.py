@@ -1,0 +1,127 @@
+"""The learned segmenter at smoke size: training, determinism, save/load, TorchScript, refusal."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("kornia")
+
+from wdopt.vision.learned import (  # noqa: E402
+    LearnedSegmenter,
+    SegmenterConfig,
+    default_segmenter,
+    default_weights_path,
+    image_folds,
+    load_carrotweed,
+    plot_learning_curve,
+    train_segmenter,
+)
+
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "carrotweed"
+TINY = SegmenterConfig(width=4, depth=2, input_scale=0.5)
+
+
+@pytest.fixture(scope="module")
+def crops() -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Two carrotweed images cropped to 96x128 px around plants (skip without the data)."""
+    if not DATA.is_dir():
+        pytest.skip(f"{DATA}: carrotweed data absent")
+    torch.set_num_threads(1)
+    _, images, masks = load_carrotweed(DATA, ["IMG_3438", "IMG_3440"])
+    out_i, out_m = [], []
+    for img, lab in zip(images, masks, strict=True):
+        v, u = np.nonzero(lab == 2)  # centre the crop on the crop plants
+        r = int(np.clip(np.median(v) - 48, 0, lab.shape[0] - 96))
+        c = int(np.clip(np.median(u) - 64, 0, lab.shape[1] - 128))
+        out_i.append(np.ascontiguousarray(img[r : r + 96, c : c + 128]))
+        out_m.append(np.ascontiguousarray(lab[r : r + 96, c : c + 128]))
+    return out_i, out_m
+
+
+def _train(crops, seed: int = 3) -> tuple[LearnedSegmenter, dict]:
+    images, masks = crops
+    return train_segmenter(images, masks, epochs=2, steps_per_epoch=2, seed=seed, crop_px=32,
+                           batch=2, lr=1e-2, config=TINY, progress=False)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def tiny(crops) -> tuple[LearnedSegmenter, dict]:
+    return _train(crops)
+
+
+def test_training_runs_and_predicts_classes(tiny, crops, tmp_path) -> None:
+    model, hist = tiny
+    assert hist["epoch"] == [1, 2] and all(np.isfinite(hist["loss"]))
+    counts = np.bincount(np.concatenate([m[::2, ::2].ravel() for m in crops[1]]), minlength=3)
+    w = hist["class_weights"]
+    assert np.argmin(w) == np.argmax(counts) and np.argmax(w) == np.argmin(counts)
+    pred = model.predict_classes(crops[0][0])
+    assert pred.shape == crops[1][0].shape and pred.dtype == np.uint8
+    assert set(np.unique(pred)) <= {0, 1, 2}
+    batch = model.predict_batch(np.stack(crops[0]))
+    assert batch.shape == (2, 96, 128)
+    np.testing.assert_array_equal(batch[0], pred)
+    assert plot_learning_curve(hist, tmp_path / "c.png").stat().st_size > 1000
+
+
+def test_same_seed_same_model_other_seed_differs(tiny, crops) -> None:
+    again, hist = _train(crops)
+    for a, b in zip(
+        tiny[0].net.state_dict().values(), again.net.state_dict().values(), strict=True
+    ):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert hist["loss"] == tiny[1]["loss"]
+    other, _ = _train(crops, seed=4)
+    a = tiny[0].net.unet.head.weight
+    assert not torch.equal(a, other.net.unet.head.weight)
+
+
+def test_save_load_round_trip(tiny, crops, tmp_path) -> None:
+    model = tiny[0]
+    path = model.save(tmp_path / "m.pt")
+    back = LearnedSegmenter.load(path)
+    assert back.config == TINY and back.meta["seed"] == 3
+    x = np.stack(crops[0])
+    np.testing.assert_array_equal(back.predict_batch(x), model.predict_batch(x))
+    (tmp_path / "m.pt.json").unlink()
+    with pytest.raises(FileNotFoundError, match=r"m\.pt\.json"):
+        LearnedSegmenter.load(path)
+
+
+def test_torchscript_equals_eager(tiny, crops, tmp_path) -> None:
+    model = tiny[0]
+    scripted = LearnedSegmenter.load_torchscript(model.export_torchscript(tmp_path / "m.ts"))
+    x = torch.from_numpy(np.stack(crops[0]))
+    np.testing.assert_array_equal(scripted(x).numpy(), model.predict_batch(np.stack(crops[0])))
+
+
+def test_refuses_false_colour_and_bad_frames(tiny, crops) -> None:
+    img = crops[0][0].copy()
+    img[..., 0] = img[..., 2]  # cwfid's R/NIR/R signature
+    with pytest.raises(ValueError, match="false-colour"):
+        tiny[0].predict_classes(img)
+    with pytest.raises(ValueError, match="uint8 BGR"):
+        tiny[0].predict_classes(crops[0][0].astype(np.float32))
+
+
+def test_folds_split_images() -> None:
+    folds = image_folds(20, 5, seed=0)
+    tests = [t for _, t in folds]
+    assert sorted(i for t in tests for i in t) == list(range(20))
+    assert all(len(t) == 4 and not set(t) & set(tr) for tr, t in folds)
+    with pytest.raises(ValueError, match="k must be"):
+        image_folds(3, 4)
+
+
+def test_default_segmenter_cache(monkeypatch, tmp_path, tiny) -> None:
+    monkeypatch.setenv("WDOPT_CACHE_DIR", str(tmp_path))
+    path = default_weights_path()
+    assert path == tmp_path / "segmenter" / "carrotweed.pt"
+    with pytest.raises(FileNotFoundError, match="train-segmenter"):
+        default_segmenter(train_if_missing=False)
+    tiny[0].save(path)
+    assert default_segmenter(train_if_missing=False).config == TINY

@@ -1,0 +1,123 @@
+"""The trained segmenter: inference on BGR frames, save/load, TorchScript export."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .net import SegmenterConfig, SegmenterNet
+
+_FORMAT = "wdopt-learned-segmenter/1"
+
+
+def _check_frame(frame: np.ndarray, what: str) -> None:
+    if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+        raise ValueError(
+            f"{what}: expected an (H, W, 3) uint8 BGR image, got {frame.shape} {frame.dtype}"
+        )
+    sample = frame[::7, ::7]
+    if np.array_equal(sample[..., 0], sample[..., 2]):
+        raise ValueError(
+            f"{what}: false-colour image (blue and red channels identical, like cwfid's R/NIR/R "
+            "composites); the learned segmenter is trained on natural-colour RGB photos and "
+            "refuses it"
+        )
+
+
+class LearnedSegmenter:
+    """A trained :class:`SegmenterNet` with its config; classes 0 soil / 1 weed / 2 crop.
+
+    Inference runs in eval mode without gradients on the CPU (or ``device``).
+    """
+
+    def __init__(
+        self, net: SegmenterNet, config: SegmenterConfig, meta: dict | None = None
+    ) -> None:
+        self.net = net.eval()
+        self.config = config
+        self.meta = dict(meta or {})
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.net.parameters()).device
+
+    def predict_batch(self, frames: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
+        """Return the class images (B, H, W) uint8 of same-sized BGR frames.
+
+        Raises:
+            ValueError: a frame is not (H, W, 3) uint8, sizes differ, or a frame is false colour.
+        """
+        frames = list(frames)
+        if not frames:
+            raise ValueError("predict_batch: no frames")
+        for i, f in enumerate(frames):
+            _check_frame(np.asarray(f), f"frame {i}")
+            if f.shape != frames[0].shape:
+                raise ValueError(
+                    f"frame {i}: size {f.shape} differs from frame 0's {frames[0].shape}"
+                )
+        x = torch.from_numpy(np.ascontiguousarray(np.stack(frames))).to(self.device)
+        with torch.inference_mode():
+            return self.net(x).cpu().numpy()
+
+    def predict_classes(self, frame_bgr: np.ndarray) -> np.ndarray:
+        """Return the class image (H, W) uint8 (0 soil, 1 weed, 2 crop) of one BGR frame."""
+        return self.predict_batch([frame_bgr])[0]
+
+    def save(self, path: str | Path) -> Path:
+        """Write the state dict to ``path`` and the config to ``path`` + ``.json``."""
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(self.net.state_dict(), p)
+        doc = {"format": _FORMAT, "config": self.config.to_dict(), "meta": self.meta}
+        Path(f"{p}.json").write_text(json.dumps(doc, indent=1))
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path, *, device: str = "cpu") -> LearnedSegmenter:
+        """Read a model written by :meth:`save`.
+
+        Raises:
+            FileNotFoundError: the weights or their ``.json`` config are missing.
+            ValueError: the config is not this format.
+        """
+        p = Path(path)
+        cfg_path = Path(f"{p}.json")
+        if not p.is_file() or not cfg_path.is_file():
+            raise FileNotFoundError(f"{p}: learned segmenter weights or {cfg_path.name} missing")
+        doc = json.loads(cfg_path.read_text())
+        if doc.get("format") != _FORMAT:
+            raise ValueError(f"{cfg_path}: format {doc.get('format')!r}, expected {_FORMAT!r}")
+        config = SegmenterConfig(**doc["config"])
+        net = SegmenterNet(config)
+        net.load_state_dict(torch.load(p, map_location=device, weights_only=True))
+        return cls(net.to(device), config, doc.get("meta"))
+
+    @staticmethod
+    def load_torchscript(path: str | Path) -> torch.jit.ScriptModule:
+        """Load an export of :meth:`export_torchscript` (uint8 BGR (B, H, W, 3) -> classes)."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # see export_torchscript
+            return torch.jit.load(str(path), map_location="cpu")
+
+    def export_torchscript(self, path: str | Path) -> Path:
+        """Write the whole inference (uint8 BGR (B, H, W, 3) -> (B, H, W) uint8) as TorchScript.
+
+        TorchScript rather than ONNX: it runs from torch alone (no extra runtime), keeps the
+        preprocessing's dynamic frame size, and loads with ``torch.jit.load`` in C++ or Python.
+        """
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        with warnings.catch_warnings():
+            # torch 2.13 marks TorchScript deprecated in favour of torch.export; it still loads
+            # in libtorch and Python, and torch.export's (.pt2) dynamic frame sizes are not
+            # worth its constraints for this small net yet.
+            warnings.simplefilter("ignore", DeprecationWarning)
+            scripted = torch.jit.script(self.net.eval())
+            scripted.save(str(p))
+        return p
