@@ -15,7 +15,18 @@ from wdopt import _jax_cache
 
 ROOT = Path(__file__).resolve().parent.parent
 XIONG = str(ROOT / "rigs" / "xiong2017_laser.toml")
-HEAVY = ("jax", "jaxlib", "numpy", "cv2", "equinox", "optimistix", "matplotlib", "casadi")
+HEAVY = (
+    "jax",
+    "jaxlib",
+    "numpy",
+    "cv2",
+    "equinox",
+    "optimistix",
+    "matplotlib",
+    "casadi",
+    "torch",
+    "kornia",
+)
 
 
 def _wdopt(*argv, cache, flags=()):
@@ -28,7 +39,12 @@ def _wdopt(*argv, cache, flags=()):
 
 @pytest.mark.parametrize(
     "argv, code",
-    [(["--help"], 0), (["plan", "--help"], 0), (["plan", "--rig", XIONG, "--random", "0"], 2)],
+    [
+        (["--help"], 0),
+        (["plan", "--help"], 0),
+        (["plan", "--rig", XIONG, "--random", "0"], 2),
+        (["train-segmenter", "--help"], 0),
+    ],
 )
 def test_parsing_imports_nothing_heavy(tmp_path, argv, code):
     proc = _wdopt(*argv, cache=tmp_path, flags=("-X", "importtime"))

@@ -101,18 +101,21 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=12)
     ap.add_argument("--steps-per-epoch", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--width", type=int, default=8, help="UNet first-level channels")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "out")
     args = ap.parse_args()
     import torch
 
     from wdopt.vision.learned import (
+        SegmenterConfig,
         image_folds,
         load_carrotweed,
         plot_learning_curve,
         train_segmenter,
     )
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)  # 2 threads on a shared 2-core machine stall on each other
+    torch.set_flush_denormal(True)
     names, images, masks = load_carrotweed(args.data)
     cam = rigs.load(ROOT / "rigs" / "xiong2017_laser.toml").camera
     assert cam is not None
@@ -129,7 +132,8 @@ def main() -> None:
         te_i, te_m = [images[i] for i in test], [masks[i] for i in test]
         model, hist = train_segmenter(tr_i, tr_m, epochs=args.epochs, seed=args.seed + k,
                                       steps_per_epoch=args.steps_per_epoch, val=(te_i, te_m),
-                                      progress=False)  # fmt: skip
+                                      config=SegmenterConfig(width=args.width),
+                                      progress=True)  # fmt: skip
         plot_learning_curve(hist, args.out / f"curve_fold{k}.png")
         tallies = {"learned": Tally(), "xiong2017": Tally()}
         t_inf = []

@@ -261,8 +261,11 @@ def _add_train_segmenter(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--data", required=True, metavar="DIR", help="the carrotweed-style folder")
     p.add_argument("--out", required=True, metavar="MODEL", help="weights file to write (.pt)")
-    p.add_argument("--epochs", type=positive_int, default=40,
-                   help="epochs of 20 batches (default 40: minutes on 2 CPU cores)")  # fmt: skip
+    p.add_argument("--epochs", type=positive_int, default=24,
+                   help="epochs of 20 batches (default 24: ~3 min on one CPU core)")  # fmt: skip
+    p.add_argument("--threads", type=positive_int, default=1,
+                   help="torch CPU threads (default 1: on a busy 2-core machine more threads "
+                   "stall on each other)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same model)")
     p.add_argument("--folds-out", metavar="DIR",
                    help="hold out one image fold (listed in DIR/fold0.txt) and score it "

@@ -16,7 +16,7 @@ from .model import LearnedSegmenter
 ENV_VAR = "WDOPT_CACHE_DIR"
 DATA_ENV_VAR = "WDOPT_DATA_DIR"
 # Default training length: a few minutes on a 2-core CPU.
-DEFAULT_EPOCHS = 40
+DEFAULT_EPOCHS = 24
 DEFAULT_SEED = 0
 
 

@@ -31,7 +31,7 @@ class SegmenterConfig:
         use_exg: add the excess-green channel.
     """
 
-    width: int = 16
+    width: int = 8
     depth: int = 3
     input_scale: float = 0.5
     use_exg: bool = True
