@@ -59,21 +59,34 @@ def start_point(c: Compiled, spec: ProblemSpec, params: Mapping[str, float]) -> 
     x0 = initial_values_si(c.problem.rig, c.resolved)
     if not spec.starts:
         return x0
-    index = {rv.variable.path: i for i, rv in enumerate(c.resolved)}
-    names = list(spec.starts)
-    combos = np.array(list(itertools.product(*(spec.starts[n] for n in names))), float)
-    xs = np.repeat(x0[None, :], len(combos), axis=0)
-    for j, n in enumerate(names):
-        xs[:, index[n]] = combos[:, j] * c.resolved[index[n]].factor
+    xs = start_grid(c, spec)
     p = c.params(**params)
     f = np.asarray(jax.jit(jax.vmap(lambda x: c.f(x, p)))(jnp.asarray(xs)))
     g = np.asarray(jax.jit(jax.vmap(lambda x: c.g(x, p)))(jnp.asarray(xs)))
+    return best_start(xs, f, g, x0)
+
+
+def start_grid(c: Compiled, spec: ProblemSpec) -> np.ndarray:
+    """The start grid (G, n) SI: the product of the ``[name.starts]`` values, other variables
+    at the rig's values (the rig's design alone without a grid)."""
+    x0 = initial_values_si(c.problem.rig, c.resolved)
+    index = {rv.variable.path: i for i, rv in enumerate(c.resolved)}
+    names = list(spec.starts)
+    combos = np.array(list(itertools.product(*(spec.starts[n] for n in names))), float)
+    xs = np.repeat(x0[None, :], max(len(combos), 1), axis=0)
+    for j, n in enumerate(names):
+        xs[:, index[n]] = combos[:, j] * c.resolved[index[n]].factor
+    return xs
+
+
+def best_start(xs: np.ndarray, f: np.ndarray, g: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """The grid point with the smallest inequality violation, then the best objective, from its
+    objective f (G,) and stacked inequalities g (G, m); ``fallback`` where none is finite."""
     viol = np.max(np.maximum(g, 0.0), axis=1) if g.shape[1] else np.zeros(len(xs))
     ok = np.isfinite(f) & np.isfinite(viol)
     if not np.any(ok):
-        return x0
-    best = min(np.flatnonzero(ok), key=lambda i: (viol[i], f[i]))
-    return xs[best]
+        return fallback
+    return xs[min(np.flatnonzero(ok), key=lambda i: (viol[i], f[i]))]
 
 
 def _solve(c: Compiled, spec: ProblemSpec, solver: Solver, params: Mapping[str, float]) -> Solution:

@@ -288,11 +288,10 @@ class Evaluator:
         """Each sample's start, (B, n) SI: the best point of the problem's start grid at the
         sample's parameters (least inequality violation, then objective), as ``wdopt optimise``
         starts (:func:`wdopt.design.optimise.start_point`); the rig's design without a grid."""
-        import itertools
-
         import jax
         import jax.numpy as jnp
 
+        from wdopt.design.optimise import best_start, start_grid
         from wdopt.design.problem import initial_values_si
 
         spec = self.specs[name]
@@ -300,12 +299,7 @@ class Evaluator:
         b = len(next(iter(params.values())))
         if not spec.starts:
             return np.repeat(x0[None, :], b, axis=0)
-        index = {rv.variable.path: i for i, rv in enumerate(c.resolved)}
-        names = list(spec.starts)
-        combos = np.array(list(itertools.product(*(spec.starts[n] for n in names))), float)
-        grid = np.repeat(x0[None, :], len(combos), axis=0)
-        for j, n in enumerate(names):
-            grid[:, index[n]] = combos[:, j] * c.resolved[index[n]].factor
+        grid = start_grid(c, spec)
         if (name, key) not in self._start_programs:
 
             def one(xg: jax.Array, p: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
@@ -316,13 +310,7 @@ class Evaluator:
         base = c.params()
         pb = {k: jnp.asarray(params.get(k, np.full(b, float(v))), float) for k, v in base.items()}
         f, g = (np.asarray(a) for a in self._start_programs[name, key](jnp.asarray(grid), pb))
-        viol = np.max(np.maximum(g, 0.0), axis=2) if g.shape[2] else np.zeros(f.shape)
-        ok = np.isfinite(f) & np.isfinite(viol)
-        starts = np.repeat(x0[None, :], b, axis=0)
-        for m in np.flatnonzero(ok.any(axis=1)):
-            cand = np.flatnonzero(ok[m])
-            starts[m] = grid[min(cand, key=lambda i: (viol[m, i], f[m, i]))]
-        return starts
+        return np.stack([best_start(grid, f[m], g[m], x0) for m in range(b)])
 
     def _eval_designs(self, x: np.ndarray, out: ChunkResult) -> None:
         from wdopt._units import si_name

@@ -117,8 +117,9 @@ def run_study(
     lay = store.layout
     pending = store.pending()
     resumed = lay.n_chunks - len(pending)
+    todo = set(pending)
     done_samples = sum(s - a for a, s in (lay.span(k)[1:] for k in range(lay.n_chunks)
-                                          if k not in set(pending)))  # fmt: skip
+                                          if k not in todo))  # fmt: skip
     t0 = time.perf_counter()
     bar = _progress(lay.total, done_samples, progress)
 
