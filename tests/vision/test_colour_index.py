@@ -124,3 +124,48 @@ def test_fit_on_carrotweed_beats_chance():
     fit = fit_colour_index(imgs[:2], masks[:2], seed=0, steps=60, per_image=4000)
     got, ref = fit.apply(imgs[2]) > 0, masks[2] > 0
     assert (got & ref).sum() / (got | ref).sum() > 0.7
+
+
+@pytest.mark.parametrize("rig_name", ["li2015_intrarow", "xiong2017_laser", "zhang2025_corn"])
+def test_every_classical_pipeline_takes_a_rigs_fitted_index(tmp_path, rig_name):
+    from wdopt.vision import build_pipeline
+
+    idx = FittedIndex((-1.0, 2.0, -1.0), 0.3)
+    idx.save(tmp_path / "exg.json")
+    text = (ROOT / "rigs" / f"{rig_name}.toml").read_text()
+    head, _, tail = text.partition("[vision]")
+    vision, sep, rest = tail.partition("\n[")
+    lines = [ln for ln in vision.splitlines() if not ln.startswith(("index", "threshold"))]
+    rig_text = head + "[vision]" + "\n".join(lines) + '\nindex = "fitted"\n'
+    (tmp_path / "bad.toml").write_text(rig_text + sep + rest)
+    with pytest.raises(ValueError, match="fitted_index go together"):
+        rigs.load(tmp_path / "bad.toml")
+    (tmp_path / "r.toml").write_text(rig_text + 'fitted_index = "exg.json"\n' + sep + rest)
+    rig = rigs.load(tmp_path / "r.toml")  # the path is relative to the rig file
+    assert rig.vision is not None and rig.vision.fitted_index == str(tmp_path / "exg.json")
+    extra = {"morph_radius_m": 0.0} if rig_name == "zhang2025_corn" else {}
+    if rig_name == "xiong2017_laser":
+        extra = {"median_px": 1, "fill_holes": False}
+    pipe = build_pipeline(rig, **extra)
+    cam = rig.camera
+    assert cam is not None
+    h, w = int(cam.image_height_px), int(cam.image_width_px)
+    frame = cv2.resize(_random_frame(seed=3), (w, h), interpolation=cv2.INTER_NEAREST)
+    if rig_name == "li2015_intrarow":
+        got = pipe._plant_mask(frame, pipe._state_for(h, w))
+    elif rig_name == "zhang2025_corn":
+        got = pipe.classical_plant_mask(frame)[0]
+    else:
+        got = pipe.plant_mask(frame)
+    np.testing.assert_array_equal(got, idx.apply(frame))
+
+
+def test_li_and_zhang_options_check_the_fitted_index_pair():
+    from wdopt.vision.li2015 import Li2015Options
+    from wdopt.vision.zhang2025 import Zhang2025Options
+
+    for cls in (Li2015Options, Zhang2025Options):
+        with pytest.raises(ValueError, match="fitted_index_path"):
+            cls(index="fitted")
+        with pytest.raises(ValueError, match="index must be one of"):
+            cls(index="ndvi")

@@ -726,3 +726,31 @@ def test_score_separation_on_a_synthetic_field(pipe, cam, grid):
     assert s["target_precision"] == 1.0 and s["target_on_crop"] == 0.0
     assert s["crop_precision"] > 0.95 and s["crop_recall"] > 0.97
     assert s["weed_recall"] > 0.75 and s["weed_object_recall"] >= 8 / 9
+
+
+def test_clear_aim_keeps_every_weed_target_off_the_crops(cam, grid):
+    """aim="clear": each weed's point is a weed pixel at least the clearance from every crop
+    pixel of the pipeline's own masks, and it puts no more targets on true crops than centroids."""
+    clear = Xiong2017Pipeline(cam, Xiong2017Options(aim="clear", aim_clearance_m=0.004))
+    centroid = Xiong2017Pipeline(cam)
+    on_crop = {"clear": 0, "centroid": 0}
+    for seed in range(4):
+        crops, weeds, touching = _field(seed)
+        bgr, lab = syn.render(cam, crops + weeds + touching, ground=grid, texture=12, seed=seed)
+        res, masks = clear.analyse(bgr)
+        assert masks is not None and "weeds_unreachable" in res.outputs
+        ref, _ = centroid.analyse(bgr)
+        n_ref = sum(p.cls == "weed" for p in ref.plants)
+        pw = [p for p in res.plants if p.cls == "weed"]
+        assert len(pw) + res.outputs["weeds_unreachable"] == n_ref
+        dist = cv2.distanceTransform((masks.crop == 0).astype(np.uint8), cv2.DIST_L2, 5)
+        for p in pw:
+            u, v = round(p.u_px), round(p.v_px)
+            assert masks.weed[v, u] > 0 and dist[v, u] >= 0.004 / clear.metres_per_px - 1e-6
+        for name, r in (("clear", res), ("centroid", ref)):
+            on_crop[name] += sum(
+                lab[round(p.v_px), round(p.u_px)] == 2 for p in r.plants if p.cls == "weed"
+            )
+    assert on_crop["clear"] <= on_crop["centroid"]
+    with pytest.raises(ValueError, match="aim"):
+        Xiong2017Options(aim="middle")

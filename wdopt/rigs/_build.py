@@ -146,6 +146,18 @@ def _hitch(h: dict[str, Any]) -> Hitch:
     )
 
 
+def _vision(source: str, v: dict[str, Any]) -> Vision:
+    """[vision], its fitted-index path made absolute (relative paths are from the rig file)."""
+    path = v.get("fitted_index")
+    if (v.get("index") == "fitted") != (path is not None):
+        raise ValueError(f"{source}: [vision] index = 'fitted' and fitted_index go together "
+                         f"(got index={v.get('index')!r}, fitted_index={path!r})")  # fmt: skip
+    if path is not None:
+        p = Path(path).expanduser()
+        v = {**v, "fitted_index": str(p if p.is_absolute() else Path(source).parent / p)}
+    return Vision(**v)
+
+
 def build(source: str, si: dict[str, Any]) -> Rig:
     """Return the rig of a validated SI dict (as :func:`wdopt.rigs.read` returns it)."""
     f, t = si["field"], si["travel"]
@@ -163,7 +175,7 @@ def build(source: str, si: dict[str, Any]) -> Rig:
         gimbals=tuple(_gimbal(g) for g in si.get("gimbal", [])),
         laser=Laser(**si["laser"]) if "laser" in si else None,
         platform=Platform(**si["platform"]) if "platform" in si else None,
-        vision=Vision(**si["vision"]) if "vision" in si else None,
+        vision=_vision(source, si["vision"]) if "vision" in si else None,
         hitch=_hitch(si["hitch"]) if "hitch" in si else None,
         runtime=Runtime(**si.get("runtime", {})),
         claims=tuple(Claim(**c) for c in si.get("claim", [])),

@@ -51,13 +51,17 @@ class Control(eqx.Module):
 
 class Vision(eqx.Module):
     """Which vision pipeline processes the rig's frames, its colour index and threshold, and its
-    crop/weed separator (None: the pipeline's classical rule)."""
+    crop/weed separator (None: the pipeline's classical rule). ``fitted_index`` is the absolute
+    path of the FittedIndex JSON when ``index`` is "fitted"."""
 
     pipeline: str = eqx.field(static=True)
     index: str | None = eqx.field(static=True, default=None)
     threshold: str | None = eqx.field(static=True, default=None)
     threshold_value: float | None = eqx.field(static=True, default=None)
     separator: str | None = eqx.field(static=True, default=None)
+    fitted_index: str | None = eqx.field(static=True, default=None)
+    aim: str | None = eqx.field(static=True, default=None)
+    aim_clearance_m: float | None = eqx.field(static=True, default=None)
 
 
 class Laser(eqx.Module):

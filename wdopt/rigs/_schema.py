@@ -191,12 +191,19 @@ SECTIONS: tuple[Section, ...] = (
             # The pipeline's name is checked against the registry of vision pipelines when one is
             # built (wdopt.vision.build_pipeline): the schema names no method.
             Key("pipeline", kind="str"),
-            _opt("index", kind="str", choices=("mexg", "exg", "exgr")),
+            # "fitted": a FittedIndex JSON (wdopt.vision.fitted_index) at fitted_index, a path
+            # relative to the rig file.
+            _opt("index", kind="str", choices=("mexg", "exg", "exgr", "fitted")),
+            _opt("fitted_index", kind="str"),
             _opt("threshold", kind="str", choices=("auto", "otsu", "otsu-nonzero", "fixed")),
             _opt("threshold_value"),
             # The crop/weed separator (wdopt.vision.separators), checked against the pipeline
             # when one is built; absent = the pipeline's classical rule.
             _opt("separator", kind="str"),
+            # Where a weed's target is (wdopt.vision.aim; the Xiong pipeline): "centroid" (the
+            # paper) or "clear" (innermost weed pixel at least aim_clearance from the crops).
+            _opt("aim", kind="str", choices=("centroid", "clear")),
+            _opt("aim_clearance", LENGTH, ge=0.0),
         ),
     ),
     Section(

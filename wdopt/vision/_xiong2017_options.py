@@ -6,16 +6,17 @@ image centre (see :mod:`wdopt.vision.xiong2017`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
 from wdopt.vision import ops
 from wdopt.vision._xiong2017_colour import HsvColourModel
 from wdopt.vision._xiong2017_shape import ShapeRule
+from wdopt.vision.aim import AIMS
+from wdopt.vision.fitted_index import check_index_option
 
 Segmentation = Literal["auto", "hsv", "index"]
-#: ``index`` values: the fixed indices of :mod:`wdopt.vision.ops`, or "fitted" (a JSON file).
-XIONG_INDICES: tuple[str, ...] = (*ops.INDICES, "fitted")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,6 +55,12 @@ class Xiong2017Options:
         separator: the crop/weed separation step: None or "xiong2017" (default): the erosion and
             dilation above; "learned": the classes of the learned segmenter's class mask
             (:mod:`wdopt.vision.separators`), which replaces steps 3-4.
+        aim: where a weed's target point is: "centroid" (default, the paper's) or "clear": the
+            weed pixel deepest inside the weed among those at least ``aim_clearance_m`` from
+            every crop pixel (:mod:`wdopt.vision.aim`); a weed with no such pixel is not a
+            target (``outputs["weeds_unreachable"]``).
+        aim_clearance_m: the "clear" aim's least distance from a crop pixel (5 mm: 2.5x the
+            paper's 1.97 mm mean pointing error).
     """
 
     segmentation: Segmentation = "auto"
@@ -73,6 +80,8 @@ class Xiong2017Options:
     shape_rule: ShapeRule = field(default_factory=ShapeRule)
     mapper_capacity: int = 128
     separator: str | None = None
+    aim: Literal["centroid", "clear"] = "centroid"
+    aim_clearance_m: float = 0.005
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -82,10 +91,7 @@ class Xiong2017Options:
             raise bad("segmentation", "must be 'auto', 'hsv' or 'index'")
         if self.segmentation == "hsv" and self.hsv is None:
             raise bad("hsv", "must be a trained HsvColourModel when segmentation='hsv'")
-        if self.index not in XIONG_INDICES:
-            raise bad("index", f"must be one of {list(XIONG_INDICES)}")
-        if self.index == "fitted" and not self.fitted_index_path:
-            raise bad("fitted_index_path", "must name a FittedIndex JSON file when index='fitted'")
+        check_index_option(self.index, self.fitted_index_path, ops.INDICES, "Xiong2017Options")
         if self.threshold not in ops.THRESHOLDS:
             raise bad("threshold", f"must be one of {list(ops.THRESHOLDS)}")
         if self.median_px < 1 or self.median_px % 2 == 0:
@@ -105,6 +111,10 @@ class Xiong2017Options:
             raise bad("mapper_capacity", "must be >= 1")
         if self.separator not in (None, "xiong2017", "learned"):
             raise bad("separator", "must be None, 'xiong2017' or 'learned'")
+        if self.aim not in AIMS:
+            raise bad("aim", f"must be one of {list(AIMS)}")
+        if not (math.isfinite(self.aim_clearance_m) and self.aim_clearance_m >= 0):
+            raise bad("aim_clearance_m", "must be a finite length >= 0 m")
 
     @property
     def uses_learned(self) -> bool:

@@ -7,9 +7,11 @@ The pipeline converts them to pixels with the camera's ground sampling distance 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from wdopt.vision import ops
 from wdopt.vision._zhang2025_stitch import MotionModel
+from wdopt.vision.fitted_index import check_index_option
 
 
 @dataclass(frozen=True)
@@ -42,7 +44,10 @@ class Zhang2025Options:
             homography. Chained over many frames, the homography's noisy linear part is applied
             at ever longer lever arms and the error grows with the square of the frame count
             (measured: 17 mm after 7 frames, 2 m; the translation chain stays within 1 mm).
-        index: colour index (paper: excess green, "exg").
+        index: colour index (paper: excess green, "exg"), or "fitted": the
+            :class:`~wdopt.vision.fitted_index.FittedIndex` JSON at ``fitted_index_path`` (its own
+            threshold; ``threshold``, ``threshold_value`` and ``index_floor`` are then not used).
+        fitted_index_path: the JSON file of ``index="fitted"``.
         threshold, threshold_value: binarisation (ops.threshold_value); default Otsu (ExG + Otsu
             reached IoU 0.86 on the real carrotweed images).
         index_floor: lowest threshold on the index (0..255 scale): soil has ExG ~ 0, so Otsu on
@@ -77,7 +82,8 @@ class Zhang2025Options:
     max_perspective_per_m: float = 0.1
     max_odometry_disagreement_m: float | None = 0.05
     motion_model: MotionModel = "translation"
-    index: ops.Index = "exg"
+    index: ops.Index | Literal["fitted"] = "exg"
+    fitted_index_path: str | None = None
     threshold: ops.Threshold = "otsu"
     threshold_value: float = 0.0
     index_floor: float = 20.0
@@ -90,6 +96,10 @@ class Zhang2025Options:
     separator: str | None = None
 
     def __post_init__(self) -> None:
+        check_index_option(self.index, self.fitted_index_path, ops.INDICES, "zhang2025")
+        if self.threshold not in ops.THRESHOLDS:
+            raise ValueError(f"zhang2025: threshold must be one of {list(ops.THRESHOLDS)}, "
+                             f"got {self.threshold!r}")  # fmt: skip
         if self.separator not in (None, "zhang2025", "learned"):
             raise ValueError(f"separator must be None, 'zhang2025' or 'learned', "
                              f"got {self.separator!r}")  # fmt: skip

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
 
 from wdopt.vision import ops
+from wdopt.vision.fitted_index import FittedIndex
 
 SkipTest = Callable[[float, float, tuple[int, int, int, int], np.ndarray], bool]
 
@@ -24,13 +26,14 @@ NEIGHBOUR_KERNEL = np.array([[1, 1, 1], [1, 0, 1], [1, 1, 1]], np.float32)
 class MaskSettings:
     """Pixel-unit settings of the plant mask, converted from the options' metres by the pipeline."""
 
-    index: ops.Index
+    index: str  # an ops.Index, or "fitted" (then ``fitted`` is set)
     threshold: ops.Threshold
     threshold_value: float
     index_floor: float
     morph_radius_px: int
     min_area_px: int
     erosion_radius_px: int
+    fitted: FittedIndex | None = None
 
 
 @dataclass(frozen=True)
@@ -68,12 +71,15 @@ class PlantMasker:
         if self._mask is None or self._mask.shape != (h, w):
             self._mask = np.empty((h, w), np.uint8)
             self._tmp = np.empty((h, w), np.uint8)
-        idx = ops.colour_index(bgr, s.index)  # Fig. 6e: ExG = 2g - r - b (paper), scaled by 255
-        t = ops.threshold_value(idx, s.threshold, s.threshold_value)
-        # The floor keeps Otsu from splitting bare soil (soil ExG is ~0 +- noise) into "plants".
-        t = max(t, s.index_floor)
-        # Fig. 6f: binarisation (OpenCV takes a scalar operand; its stubs do not say so).
-        mask = cv2.compare(idx, t, cv2.CMP_GT, dst=self._mask)  # type: ignore[call-overload]
+        if s.fitted is not None:  # a fitted index in place of Fig. 6e-f, its own threshold
+            mask, t = s.fitted.apply(bgr, out=self._mask), s.fitted.threshold
+        else:
+            idx = ops.colour_index(bgr, cast(ops.Index, s.index))  # Fig. 6e: ExG = 2g - r - b
+            t = ops.threshold_value(idx, s.threshold, s.threshold_value)
+            # The floor keeps Otsu from splitting bare soil (soil ExG ~0 +- noise) into "plants".
+            t = max(t, s.index_floor)
+            # Fig. 6f: binarisation (OpenCV takes a scalar operand; its stubs do not say so).
+            mask = cv2.compare(idx, t, cv2.CMP_GT, dst=self._mask)  # type: ignore[call-overload]
         if self._morph is not None:  # Fig. 6g: opening drops speckle, closing joins leaf gaps
             tmp = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._morph, dst=self._tmp)
             mask = cv2.morphologyEx(tmp, cv2.MORPH_CLOSE, self._morph, dst=self._mask)

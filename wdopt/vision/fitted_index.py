@@ -33,6 +33,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+#: The ``index`` option value that names a fitted index (a JSON file, ``fitted_index_path``).
+FITTED = "fitted"
 #: Feature names, in the order of :attr:`FittedIndex.weights`.
 FEATURES: tuple[str, ...] = ("r", "g", "b", "s", "v")
 _EXG = {"r": -1.0, "g": 2.0, "b": -1.0, "s": 0.0, "v": 0.0}
@@ -144,6 +146,33 @@ class FittedIndex:
             return cls.from_dict(json.loads(p.read_text()))
         except (KeyError, TypeError, json.JSONDecodeError) as e:
             raise ValueError(f"FittedIndex.load: {str(p)!r} is not a fitted index ({e})") from e
+
+
+def check_index_option(
+    index: str, fitted_index_path: str | None, fixed: Sequence[str], where: str
+) -> None:
+    """Check a pipeline's ``index`` / ``fitted_index_path`` pair (the options' validation).
+
+    Raises:
+        ValueError: naming ``where``, the field and the value.
+    """
+    allowed = (*fixed, FITTED)
+    if index not in allowed:
+        raise ValueError(f"{where}: index must be one of {list(allowed)}, got {index!r}")
+    if index == FITTED and not fitted_index_path:
+        raise ValueError(f"{where}: fitted_index_path must name a FittedIndex JSON file when "
+                         f"index='fitted', got {fitted_index_path!r}")  # fmt: skip
+
+
+def load_for_options(index: str, fitted_index_path: str | None) -> FittedIndex | None:
+    """Return the fitted index an options object names (None for a fixed index).
+
+    Raises:
+        ValueError: the file is missing or not a fitted index.
+    """
+    if index != FITTED or not fitted_index_path:
+        return None
+    return FittedIndex.load(fitted_index_path)
 
 
 def sample_pixels(

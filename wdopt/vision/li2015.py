@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, cast
 
 import cv2
 import numpy as np
@@ -53,6 +53,7 @@ from wdopt.vision._li2015_steps import (
     smooth,
     subtract_mean,
 )
+from wdopt.vision.fitted_index import check_index_option, load_for_options
 from wdopt.vision.frame import FrameResult, GroundMapper, Plant, scaled_camera
 
 __all__ = [
@@ -78,7 +79,10 @@ class Li2015Options:
     """Options of :class:`Li2015Pipeline`; lengths in metres, areas in m^2 of ground.
 
     Attributes:
-        index: colour index ("mexg" = Li eq. 1, "exg", "exgr").
+        index: colour index ("mexg" = Li eq. 1, "exg", "exgr"), or "fitted": the
+            :class:`~wdopt.vision.fitted_index.FittedIndex` JSON at ``fitted_index_path`` (its own
+            threshold; ``threshold`` is then not used).
+        fitted_index_path: the JSON file of ``index="fitted"``.
         threshold: "auto" (M > 0 on natural colour, Otsu on false colour; see ops), "fixed" (at
             ``threshold_value``), "otsu" (the paper) or "otsu-nonzero".
         threshold_value: index value for "fixed"; 0 with "mexg" is G > R and G > B.
@@ -105,7 +109,8 @@ class Li2015Options:
         return_mask: put a copy of the plant mask in the result.
     """
 
-    index: ops.Index = "mexg"
+    index: ops.Index | Literal["fitted"] = "mexg"
+    fitted_index_path: str | None = None
     threshold: ops.Threshold = "auto"
     threshold_value: float = 0.0
     region_half_width_m: float | None = None
@@ -119,10 +124,7 @@ class Li2015Options:
     return_mask: bool = True
 
     def __post_init__(self) -> None:
-        if self.index not in ops.INDICES:
-            raise ValueError(
-                f"li2015: index must be one of {list(ops.INDICES)}, got {self.index!r}"
-            )
+        check_index_option(self.index, self.fitted_index_path, ops.INDICES, "li2015")
         if self.threshold not in ops.THRESHOLDS:
             raise ValueError(
                 f"li2015: threshold must be one of {list(ops.THRESHOLDS)}, got {self.threshold!r}"
@@ -225,6 +227,7 @@ class Li2015Pipeline:
         if rows < 1:
             raise ValueError(f"li2015: rows must be >= 1, got {rows}")
         self.options = opts = options or Li2015Options()
+        self._fitted = load_for_options(opts.index, opts.fitted_index_path)
         self.camera = camera
         self.row_spacing_m = float(row_spacing_m)
         self.rows = int(rows)
@@ -314,8 +317,10 @@ class Li2015Pipeline:
 
     def _plant_mask(self, img: np.ndarray, st: _SizeState) -> np.ndarray:
         o = self.options
-        return ops.plant_mask(img, index=o.index, threshold=o.threshold, value=o.threshold_value,
-                              out=st.mask, work=st.work)  # fmt: skip
+        if self._fitted is not None:
+            return self._fitted.apply(img, out=st.mask)
+        return ops.plant_mask(img, index=cast(ops.Index, o.index), threshold=o.threshold,
+                              value=o.threshold_value, out=st.mask, work=st.work)  # fmt: skip
 
     def _histograms(self, mask: np.ndarray, regions: RowRegions, st: _SizeState) -> Histograms:
         cv2.integral(mask, st.integral, st.sdepth)

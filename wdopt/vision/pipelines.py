@@ -40,8 +40,9 @@ def build_pipeline(
     Args:
         rig: a loaded rig with [camera] (and [vision], else ``pipeline`` is required).
         pipeline: override the rig's pipeline name.
-        rig_vision: take index, threshold and separator from the rig's [vision] (False: the
-            pipeline's own defaults, for running another pipeline's rule on the rig's camera).
+        rig_vision: take index (and fitted index), threshold and separator from the rig's
+            [vision] (False: the pipeline's own defaults, for running another pipeline's rule on
+            the rig's camera).
         options: further option fields of that pipeline's options dataclass.
 
     Raises:
@@ -58,10 +59,12 @@ def build_pipeline(
     cls, opts_cls = _REGISTRY[name]
     settings: dict[str, Any] = {}
     if rig.vision is not None and rig_vision:
-        for key in ("index", "threshold", "threshold_value", "separator"):
+        for key in ("index", "threshold", "threshold_value", "separator", "aim", "aim_clearance_m"):
             value = getattr(rig.vision, key)
             if value is not None:
                 settings[key] = value
+        if rig.vision.fitted_index is not None:
+            settings["fitted_index_path"] = rig.vision.fitted_index
     settings.update(options)
     if settings.get("separator") is not None:
         where = f"{rig.source}: [vision] separator" if "separator" not in options else "separator"

@@ -47,7 +47,8 @@ from wdopt.vision._xiong2017_shape import ShapeRule as ShapeRule
 from wdopt.vision._xiong2017_shape import contour_descriptors
 from wdopt.vision._xiong2017_shape import fit_shape_rule as fit_shape_rule
 from wdopt.vision._xiong2017_shape import mask_descriptors as mask_descriptors
-from wdopt.vision.fitted_index import FittedIndex
+from wdopt.vision.aim import clear_aim_at
+from wdopt.vision.fitted_index import load_for_options
 from wdopt.vision.frame import (
     FrameResult,
     GroundMapper,
@@ -142,10 +143,8 @@ class Xiong2017Pipeline:
         )
         self.learned = learned_segmenter() if self.options.uses_learned else None
         self._fitted = (
-            FittedIndex.load(self.options.fitted_index_path)
-            if self.options.index == "fitted"
-            and self._hsv is None
-            and self.options.fitted_index_path
+            load_for_options(self.options.index, self.options.fitted_index_path)
+            if self._hsv is None
             else None
         )
         self._build(camera)
@@ -190,11 +189,14 @@ class Xiong2017Pipeline:
         return self._run(frame_bgr, keep_masks=False)[0]
 
     def plant_mask(self, frame_bgr: np.ndarray) -> np.ndarray:
-        """Return the cleaned plant mask (Fig. 5c: colour mask, median, holes filled), 255 = plant.
+        """Return the cleaned plant mask (Fig. 5c: colour mask, median, holes filled), 255 = plant;
+        with ``separator="learned"`` the learned class mask's plant (weed or crop) pixels.
 
         Raises ops.FrameError on a bad frame.
         """
         bgr = ops.check_frame(frame_bgr)
+        if self.learned is not None:
+            return (learned_classes(bgr, self) > 0).view(np.uint8) * np.uint8(255)
         if bgr.shape[:2] != self._shape:
             h, w = bgr.shape[:2]
             self._build(self._sizes[(h, w)].camera if (h, w) in self._sizes
@@ -257,21 +259,12 @@ class Xiong2017Pipeline:
         if o.isolated_by == "shape":
             objects = self._classify_isolated(objects)
 
-        plants: tuple[Plant, ...] = ()
-        if objects:
-            ground = self.mapper(np.array([[ob.u, ob.v] for ob in objects]))
-            plants = tuple(
-                Plant(
-                    ob.u,
-                    ob.v,
-                    float(g[0]),
-                    float(g[1]),
-                    ob.area,
-                    ob.cls,
-                    {"solidity": ob.solidity, "compactness": ob.compactness},
-                )
-                for ob, g in zip(objects, ground, strict=True)
-            )
+        final = self._final_masks(radius, dilation) if keep_masks or o.aim == "clear" else None
+        unreachable = 0
+        if o.aim == "clear":
+            assert final is not None
+            objects, unreachable = self._aim_clear(objects, final.weed, final.crop)
+        plants = self._plants(objects)
         n_crop = sum(p.cls == "crop" for p in plants)
         outputs = _counts(
             n_crop,
@@ -281,10 +274,11 @@ class Xiong2017Pipeline:
             self.metres_per_px,
             auto=self._radius_px is None,
         )
+        if o.aim == "clear":
+            outputs["weeds_unreachable"] = unreachable
         status: Status = "ok" if plants else "no_plants"
         result = FrameResult(status, plants, outputs, mask=plant.copy())
-        masks = self._final_masks(radius, dilation) if keep_masks else None
-        return result, masks
+        return result, final if keep_masks else None
 
     def _run_learned(
         self, bgr: np.ndarray, *, keep_masks: bool
@@ -298,10 +292,15 @@ class Xiong2017Pipeline:
         weed = (classes == 1).view(np.uint8) * np.uint8(255)
         objects = _describe(find_objects(crop, self._min_area_px), "crop")
         objects += _describe(find_objects(weed, self._min_area_px), "weed")
+        unreachable = 0
+        if self.options.aim == "clear":
+            objects, unreachable = self._aim_clear(objects, weed, crop)
         plants = self._plants(objects)
         n_crop = sum(p.cls == "crop" for p in plants)
         outputs = _counts(n_crop, len(plants) - n_crop, 0.0, 0.0, self.metres_per_px, auto=False)
         outputs["separator"] = "learned"
+        if self.options.aim == "clear":
+            outputs["weeds_unreachable"] = unreachable
         status: Status = "ok" if plants else "no_plants"
         result = FrameResult(status, plants, outputs, mask=sep.plant.copy())
         if not keep_masks:
@@ -309,6 +308,21 @@ class Xiong2017Pipeline:
         m = math.ceil(self._min_area_px)
         return result, XiongMasks(sep.plant.copy(), ops.remove_small(crop, m),
                                   ops.remove_small(weed, m), 0.0, 0.0)  # fmt: skip
+
+    def _aim_clear(
+        self, objects: list[_Obj], weed: np.ndarray, crop: np.ndarray
+    ) -> tuple[list[_Obj], int]:
+        """Move each weed's point to its clear aim (:func:`~wdopt.vision.aim.clear_aim_at`);
+        drop weeds with none. Returns (objects, weeds dropped)."""
+        weeds = [ob for ob in objects if ob.cls == "weed"]
+        if not weeds:
+            return objects, 0
+        clearance_px = self.options.aim_clearance_m / self.metres_per_px
+        pts = clear_aim_at(weed, crop, np.array([[ob.x, ob.y] for ob in weeds]),
+                           clearance_px=clearance_px)  # fmt: skip
+        kept = [ob._replace(u=float(p[0]), v=float(p[1]))
+                for ob, p in zip(weeds, pts, strict=True) if np.isfinite(p[0])]  # fmt: skip
+        return [ob for ob in objects if ob.cls != "weed"] + kept, len(weeds) - len(kept)
 
     def _plants(self, objects: list[_Obj]) -> tuple[Plant, ...]:
         if not objects:
