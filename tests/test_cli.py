@@ -111,7 +111,9 @@ def test_bad_arguments_exit_2(capsys):
 
 
 def test_demo_writes_reports_figures_and_summary(capsys, tmp_path):
-    code, out, _ = run(capsys, "demo", "--out", str(tmp_path / "out"), "--no-design")
+    code, out, _ = run(
+        capsys, "demo", "--out", str(tmp_path / "out"), "--no-design", "--no-learned"
+    )
     assert code == 0
     for name in ("li2015_intrarow", "xiong2017_laser", "zhang2025_corn"):
         folder = tmp_path / "out" / name
@@ -124,7 +126,7 @@ def test_demo_writes_reports_figures_and_summary(capsys, tmp_path):
 
 
 def test_demo_solves_the_design_problems_with_both_solvers(capsys, tmp_path):
-    code, _, _ = run(capsys, "demo", "--out", str(tmp_path / "out"), "--rig", XIONG)
+    code, _, _ = run(capsys, "demo", "--out", str(tmp_path / "out"), "--rig", XIONG, "--no-learned")
     assert code == 0
     folder = tmp_path / "out" / "xiong2017_laser" / "design"
     data = json.loads((folder / "xiong2017_laser_gimbal_height.json").read_text())

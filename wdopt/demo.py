@@ -85,9 +85,11 @@ def run(
     *,
     echo: Callable[[str], object] = print,
     design: bool = True,
+    learned: bool = True,
 ) -> list[Path]:
     """Write report.json, report.txt and a figure per rig, the design problems' reports and
-    plots (``design``), and summary.md; return the paths."""
+    plots (``design``), the learned and classical crop/weed separators on carrotweed photos
+    (``learned``: :mod:`wdopt._demo_vision`), and summary.md; return the paths."""
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     reports = []
@@ -121,6 +123,25 @@ def run(
                 "constraints | AL vs IPOPT | AL solve |",
                 "|---|---|---|---|---|---|---|---|---|",
                 *design_lines,
+                "",
+            ]
+        )
+    if learned:
+        from wdopt._demo_vision import run_vision
+
+        paths, lines = run_vision(out / "vision", echo)
+        written += paths
+        text += "\n".join(
+            [
+                "## Crop/weed separation on carrotweed photos (out/vision/)",
+                "",
+                "The default learned segmenter (trained on all 20 images: these are training "
+                "images; held-out figures in studies/learned_segmenter) beside the Xiong 2017 "
+                "rule. Pixel IoU per class.",
+                "",
+                "| image | separator | soil | weed | crop |",
+                "|---|---|---|---|---|",
+                *lines,
                 "",
             ]
         )

@@ -305,3 +305,38 @@ def test_bad_options_name_the_field():
     ):
         with pytest.raises(ValueError, match=msg):
             controller_for(RIG, s.devices, Events(), **opts)
+
+
+@pytest.mark.slow
+def test_the_runtime_runs_a_rig_naming_the_learned_separator(tmp_path, monkeypatch):
+    """A rig with ``[vision] separator = "learned"``: the runtime's pipeline uses the real
+    (tiny, just trained) segmenter from the user's cache on the simulated camera's frames."""
+    torch = pytest.importorskip("torch")
+    data = ROOT.parent / "shared" / "data" / "carrotweed"
+    if not data.is_dir():
+        pytest.skip(f"{data}: carrotweed data absent")
+    from wdopt.vision.learned import SegmenterConfig, load_carrotweed, train_segmenter
+    from wdopt.vision.learned.cache import default_weights_path
+
+    torch.set_num_threads(1)
+    _, images, masks = load_carrotweed(data, ["IMG_3438"])
+    cfg = SegmenterConfig(width=2, depth=1)
+    model, _ = train_segmenter([images[0][:128, :160]], [masks[0][:128, :160]], epochs=1,
+                               steps_per_epoch=1, crop_px=32, batch=2, config=cfg,
+                               progress=False)  # fmt: skip
+    monkeypatch.setenv("WDOPT_CACHE_DIR", str(tmp_path))
+    model.save(default_weights_path())
+    text = (ROOT / "rigs" / "xiong2017_laser.toml").read_text()
+    (tmp_path / "rig.toml").write_text(
+        text.replace("[vision]\n", '[vision]\nseparator = "learned"\n', 1)
+    )
+    rig = rigs.load(tmp_path / "rig.toml")
+    layout = FieldLayout.from_rig(rig, seed=2, start_m=-0.1)
+    s = open_session(rig, source=SimCamera.from_rig(rig, layout, seed=2),
+                     options={"step_m": STEP_M}, timer=_never_late)  # fmt: skip
+    s.runner.run(duration_s=3.0)
+    s.close()
+    pipe = s.controller._pipeline
+    assert pipe is not None and pipe.learned is not None
+    assert pipe.learned.config.width == 2  # the cached model, not a fresh default
+    assert s.controller.summary()["frames"] >= 1

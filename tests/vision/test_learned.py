@@ -97,6 +97,9 @@ def test_torchscript_equals_eager(tiny, crops, tmp_path) -> None:
     scripted = LearnedSegmenter.load_torchscript(model.export_torchscript(tmp_path / "m.ts"))
     x = torch.from_numpy(np.stack(crops[0]))
     np.testing.assert_array_equal(scripted(x).numpy(), model.predict_batch(np.stack(crops[0])))
+    with torch.inference_mode():
+        eager = model.net(x).numpy()  # batch norms not folded: equal up to logit ties
+    assert (eager == scripted(x).numpy()).mean() > 0.999
 
 
 def test_refuses_false_colour_and_bad_frames(tiny, crops) -> None:
@@ -125,3 +128,109 @@ def test_default_segmenter_cache(monkeypatch, tmp_path, tiny) -> None:
         default_segmenter(train_if_missing=False)
     tiny[0].save(path)
     assert default_segmenter(train_if_missing=False).config == TINY
+
+
+CWFID = DATA.parent / "cwfid"
+
+
+@pytest.fixture(scope="module")
+def cwfid_crops(tmp_path_factory) -> tuple[Path, list[np.ndarray], list[np.ndarray]]:
+    """Two cwfid images cut to 128x160 px, written as a small cwfid-layout folder."""
+    if not CWFID.is_dir():
+        pytest.skip(f"{CWFID}: cwfid data absent")
+    import cv2
+
+    from wdopt.vision.learned.data import load_cwfid
+
+    names, images, masks = load_cwfid(CWFID, ["002", "005"])
+    root = tmp_path_factory.mktemp("cwfid")
+    for sub in ("images", "masks", "annotations"):
+        (root / sub).mkdir()
+    out_i, out_m = [], []
+    for name, img, lab in zip(names, images, masks, strict=True):
+        v, u = np.nonzero(lab == 2)
+        r = int(np.clip(np.median(v) - 64, 0, lab.shape[0] - 128))
+        c = int(np.clip(np.median(u) - 80, 0, lab.shape[1] - 160))
+        img, lab = img[r : r + 128, c : c + 160].copy(), lab[r : r + 128, c : c + 160].copy()
+        out_i.append(img)
+        out_m.append(lab)
+        ann = np.zeros_like(img)
+        ann[lab == 2] = (0, 255, 0)
+        ann[lab == 1] = (0, 0, 255)
+        cv2.imwrite(str(root / "images" / f"{name}_image.png"), img)
+        cv2.imwrite(
+            str(root / "masks" / f"{name}_mask.png"), np.where(lab == 0, 255, 0).astype(np.uint8)
+        )
+        cv2.imwrite(str(root / "annotations" / f"{name}_annotation.png"), ann)
+    return root, out_i, out_m
+
+
+def test_cwfid_class_masks_mark_unannotated_plants_unlabelled() -> None:
+    if not CWFID.is_dir():
+        pytest.skip(f"{CWFID}: cwfid data absent")
+    import cv2
+
+    from wdopt.vision.learned.data import UNLABELLED, detect_dataset, load_cwfid
+
+    assert detect_dataset(CWFID) == "cwfid" and detect_dataset(DATA) == "carrotweed"
+    _, _, (lab,) = load_cwfid(CWFID, ["002"])
+    ann = cv2.imread(str(CWFID / "annotations" / "002_annotation.png"))
+    veg = cv2.imread(str(CWFID / "masks" / "002_mask.png"), 0) == 0
+    assert (lab == 2).sum() == (ann[..., 1] == 255).sum()  # green = crop
+    assert (lab == 1).sum() == (ann[..., 2] == 255).sum()  # red = weed
+    assert ((lab == UNLABELLED) == (veg & ~ann.any(axis=2))).all()
+    assert ((lab == 0) == ~veg).all()
+
+
+def test_false_colour_model_trains_on_cwfid_and_refuses_natural_colour(cwfid_crops, crops):
+    from wdopt.vision.learned.train import iou_per_class
+
+    _, images, masks = cwfid_crops
+    fc = SegmenterConfig(width=4, depth=2, input_scale=0.5, colour="false_colour")
+    with pytest.raises(ValueError, match=r"natural-colour but config\.colour"):
+        train_segmenter(crops[0], crops[1], epochs=1, steps_per_epoch=1, crop_px=32, config=fc,
+                        progress=False)  # fmt: skip
+    model, hist = train_segmenter(images, masks, epochs=2, steps_per_epoch=2, seed=1, crop_px=32,
+                                  batch=2, config=fc, progress=False)  # fmt: skip
+    assert all(np.isfinite(hist["loss"]))  # the unlabelled pixels are skipped, not a NaN
+    pred = model.predict_classes(images[0])
+    assert pred.shape == masks[0].shape and set(np.unique(pred)) <= {0, 1, 2}
+    assert np.isfinite(iou_per_class(pred, masks[0])["soil"])
+    with pytest.raises(ValueError, match="natural-colour image"):
+        model.predict_classes(crops[0][0])
+
+
+def test_train_segmenter_cli_on_a_cwfid_folder(cwfid_crops, tmp_path) -> None:
+    import json
+
+    from wdopt.cli._main import main
+
+    root, images, _ = cwfid_crops
+    out = tmp_path / "fc.pt"
+    args = ["train-segmenter", "--data", str(root), "--out", str(out), "--epochs", "1",
+            "--steps-per-epoch", "1", "--width", "2", "--crop-px", "32", "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    doc = json.loads(Path(f"{out}.json").read_text())
+    assert doc["config"]["colour"] == "false_colour" and doc["meta"]["dataset"] == "cwfid"
+    assert LearnedSegmenter.load(out).predict_classes(images[0]).shape == images[0].shape[:2]
+    assert main(["train-segmenter", "--data", str(tmp_path), "--out", str(out)]) == 2
+    assert main([*args[:-3], "--crop-px", "512", "--quiet"]) == 2  # crops larger than the images
+
+
+def test_demo_vision_uses_the_cached_model_and_writes_figures(monkeypatch, tmp_path, tiny):
+    from wdopt._demo_vision import run_vision
+
+    monkeypatch.setenv("WDOPT_CACHE_DIR", str(tmp_path / "cache"))
+    tiny[0].save(default_weights_path())
+    lines_seen: list[str] = []
+    paths, lines = run_vision(tmp_path / "v", lines_seen.append, data_dir=DATA,
+                              names=["IMG_3438"])  # fmt: skip
+    assert [p.name for p in paths] == ["IMG_3438_separators.png"]
+    import cv2
+
+    fig = cv2.imread(str(paths[0]))
+    assert fig.shape == (612, 4 * 816, 3)
+    assert [ln.split("|")[2].strip() for ln in lines] == ["xiong2017", "learned"]
+    assert all(0.0 <= float(v) <= 1.0 for ln in lines for v in ln.split("|")[3:6])
+    none, msg = run_vision(tmp_path / "v2", lines_seen.append, data_dir=tmp_path)
+    assert none == [] and "skipped" in msg[0]

@@ -165,3 +165,42 @@ def test_learned_separator_drives_the_zhang_pipeline(monkeypatch, zhang):
     classical.reset()
     assert len(classical.process(img).plants) == 2
     assert np.mean((pipe.plant_mask(img) > 0) == (labels > 0)) > 0.999
+
+
+def test_learned_plant_mask_and_clear_aim_in_the_xiong_pipeline(monkeypatch, xiong):
+    rig, _, img, labels = xiong
+    classes = truth(labels, XIONG_PLANTS)
+    fake_learned(monkeypatch, TruthSegmenter(classes))
+    pipe = build_pipeline(rig, separator="learned", aim="clear")
+    assert np.array_equal(pipe.plant_mask(img) > 0, classes > 0)  # the learned plant pixels
+    res = pipe.process(img)
+    assert "weeds_unreachable" in res.outputs
+    for p in (p for p in res.plants if p.cls == "weed"):
+        assert classes[round(p.v_px), round(p.u_px)] == sep.WEED
+
+
+class GreenIsWeed(GreenIsCrop):
+    """Every green pixel is a weed: the stem finder gets nothing, the weeds are counted."""
+
+    def predict_classes(self, frame_bgr: np.ndarray) -> np.ndarray:
+        return (super().predict_classes(frame_bgr) > 0).astype(np.uint8) * np.uint8(sep.WEED)
+
+
+def test_learned_weeds_are_counted_as_dropped_by_zhang(monkeypatch, zhang):
+    rig, _, img, _ = zhang
+    fake_learned(monkeypatch, GreenIsWeed())
+    res = build_pipeline(rig, separator="learned").process(img)
+    assert res.plants == () and res.outputs["weeds_dropped"] == 4, res.outputs
+
+
+def test_rig_aim_keys_reach_the_xiong_pipeline(tmp_path):
+    text = (ROOT / "rigs" / "xiong2017_laser.toml").read_text()
+    path = tmp_path / "aim.toml"
+    path.write_text(
+        text.replace("[vision]\n", '[vision]\naim = "clear"\naim_clearance_mm = 4\n', 1)
+    )
+    opts = build_pipeline(rigs.load(path)).options
+    assert opts.aim == "clear" and opts.aim_clearance_m == pytest.approx(0.004)
+    path.write_text(text.replace("[vision]\n", '[vision]\naim = "middle"\n', 1))
+    with pytest.raises(ValueError, match="aim"):
+        rigs.load(path)

@@ -170,6 +170,10 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--no-design", action="store_true", help="skip the design problems (rig reports only)"
     )
+    p.add_argument("--no-learned", action="store_true",
+                   help="skip the learned-vs-classical crop/weed separators on carrotweed "
+                   "photos (the first run trains the default segmenter into the user's cache)",
+                   )  # fmt: skip
     p.set_defaults(func=demo.run)
 
 
@@ -264,12 +268,14 @@ def _add_train_segmenter(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train-segmenter",
         help="train the learned crop/weed segmenter on labelled images",
-        description="Train the learned segmenter (wdopt.vision.learned) on a carrotweed-style "
-        "folder (images/*.png BGR, class_masks/*.png 0 soil / 1 weed / 2 crop); write MODEL, "
-        "MODEL.json (its config) and MODEL.curve.png (the learning curve). The default model "
-        "lives in $WDOPT_CACHE_DIR/segmenter/carrotweed.pt.",
+        description="Train the learned segmenter (wdopt.vision.learned) on a carrotweed folder "
+        "(images/*.png BGR, class_masks/*.png 0 soil / 1 weed / 2 crop: a natural-colour model) "
+        "or a cwfid folder (images/, masks/, annotations/: a false-colour R/NIR/R model); write "
+        "MODEL, MODEL.json (its config) and MODEL.curve.png (the learning curve). The default "
+        "model lives in $WDOPT_CACHE_DIR/segmenter/carrotweed.pt.",
     )
-    p.add_argument("--data", required=True, metavar="DIR", help="the carrotweed-style folder")
+    p.add_argument("--data", required=True, metavar="DIR",
+                   help="a carrotweed or cwfid folder (found by its layout)")  # fmt: skip
     p.add_argument("--out", required=True, metavar="MODEL", help="weights file to write (.pt)")
     p.add_argument("--epochs", type=positive_int, default=24,
                    help="epochs of 20 batches (default 24: ~3 min on one CPU core)")  # fmt: skip
@@ -277,6 +283,13 @@ def _add_train_segmenter(sub: argparse._SubParsersAction) -> None:
                    help="torch CPU threads (default 1: on a busy 2-core machine more threads "
                    "stall on each other)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same model)")
+    p.add_argument("--width", type=positive_int, default=8,
+                   help="UNet first-level channels (default 8)")  # fmt: skip
+    p.add_argument("--steps-per-epoch", type=positive_int, default=20,
+                   help="batches of 8 crops per epoch (default 20)")  # fmt: skip
+    p.add_argument("--crop-px", type=positive_int, default=128,
+                   help="side of the training crops at network resolution (half the frame's "
+                   "pixels; default 128)")  # fmt: skip
     p.add_argument("--folds-out", metavar="DIR",
                    help="hold out one image fold (listed in DIR/fold0.txt) and score it "
                    "after each epoch")  # fmt: skip

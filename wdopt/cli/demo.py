@@ -17,5 +17,7 @@ def run(args: argparse.Namespace) -> int:
     if not paths:
         raise CliError("no rig files found in rigs/; pass --rig PATH")
     loaded = [rigs.load(p) for p in paths]  # validate every rig before writing anything
-    demo.run(loaded, Path(args.out), echo=print, design=not args.no_design)
+    demo.run(
+        loaded, Path(args.out), echo=print, design=not args.no_design, learned=not args.no_learned
+    )
     return 0

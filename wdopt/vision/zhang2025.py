@@ -87,6 +87,7 @@ from wdopt.vision._zhang2025_stitch import (
 from wdopt.vision._zhang2025_tracker import PlantTracker
 from wdopt.vision._zhang2025_trigger import DistanceTrigger as DistanceTrigger
 from wdopt.vision._zhang2025_trigger import TriggerDecision as TriggerDecision
+from wdopt.vision.fitted_index import load_for_options
 from wdopt.vision.frame import FrameResult, GroundMapper, scaled_camera
 from wdopt.vision.separators import learned_classes, learned_segmenter
 
@@ -94,13 +95,22 @@ Fallback = Literal["odometry", "nominal"]
 
 
 class _LearnedCropMasker:
-    """The mask step for ``separator="learned"``: the crop pixels (255) of the class mask."""
+    """The mask step for ``separator="learned"``: the crop pixels (255) of the class mask.
 
-    def __init__(self, segmenter: Any) -> None:
+    ``weeds`` is the number of weed components (8-connected, >= ``min_area_px``) of the last
+    window: the learned model's weeds, which never reach the stem finder."""
+
+    def __init__(self, segmenter: Any, min_area_px: int) -> None:
         self.segmenter = segmenter
+        self.min_area_px = min_area_px
+        self.weeds = 0
 
     def __call__(self, bgr: np.ndarray) -> tuple[np.ndarray, float]:
         classes = learned_classes(np.ascontiguousarray(bgr), self)
+        n, _, stats, _ = cv2.connectedComponentsWithStats(
+            (classes == 1).view(np.uint8), connectivity=8
+        )
+        self.weeds = int((stats[1:n, cv2.CC_STAT_AREA] >= self.min_area_px).sum())
         return (classes == 2).astype(np.uint8) * np.uint8(255), math.nan
 
     @property
@@ -148,6 +158,7 @@ class Zhang2025Pipeline:
         self.options = options or Zhang2025Options()
         self.faults = 0
         self.learned = learned_segmenter() if self.options.separator == "learned" else None
+        self._fitted = load_for_options(self.options.index, self.options.fitted_index_path)
         self._setup = self._build(camera)
         self.reset()
 
@@ -201,12 +212,13 @@ class Zhang2025Pipeline:
             index_floor=o.index_floor, morph_radius_px=round(o.morph_radius_m / gsd_m),
             min_area_px=max(round(o.min_area_m2 / gsd_m**2), 1),
             erosion_radius_px=round(o.weed_erosion_radius_m / gsd_m),
+            fitted=self._fitted,
         )  # fmt: skip
         classical = PlantMasker(mask)
         masker: PlantMasker | _LearnedCropMasker = classical
         finder = StemFinder(mask)
         if self.learned is not None:  # crops from the class mask: no weed erosion
-            masker = _LearnedCropMasker(self.learned)
+            masker = _LearnedCropMasker(self.learned, mask.min_area_px)
             finder = StemFinder(dataclasses.replace(mask, erosion_radius_px=0))
         tracker = PlantTracker(
             strip, masker, finder, mapper, centre_px=centre[0], centre_ground=centre_ground,
@@ -306,9 +318,11 @@ class Zhang2025Pipeline:
             ``stitch_shift_px`` (new frame centre in the previous frame minus the centre, (du,
             dv)), ``stitch_step_m`` (ground step (x, y) from the previous frame), ``travel_m``
             (newest machine origin in the field frame), ``odometry_step_m``, ``frame_index``,
-            ``weeds_dropped``, ``stems_detected`` (whole plants measured in this frame's window),
-            ``stems_reused`` (whole plants found unchanged, stem kept), ``threshold`` (index value
-            used), ``detect_window_mosaic_px`` (u0, v0, u1, v1), ``notes`` (faults in words).
+            ``weeds_dropped`` (regions the weed erosion dropped; with ``separator="learned"``
+            the learned model's weed components), ``stems_detected`` (whole plants measured in
+            this frame's window), ``stems_reused`` (whole plants found unchanged, stem kept),
+            ``threshold`` (index value used), ``detect_window_mosaic_px`` (u0, v0, u1, v1),
+            ``notes`` (faults in words).
             ``mask`` is the plant mask of that detection window of the strip.
         """
         try:
@@ -376,7 +390,9 @@ class Zhang2025Pipeline:
             "travel_m": [float(travel_xy[0]), float(travel_xy[1])],
             "odometry_step_m": step_m,
             "frame_index": self._frame_index,
-            "weeds_dropped": det.weeds,
+            "weeds_dropped": (
+                su.masker.weeds if isinstance(su.masker, _LearnedCropMasker) else det.weeds
+            ),
             "stems_detected": len(det.found),
             "stems_reused": det.reused,
             "threshold": det.threshold,

@@ -1,4 +1,7 @@
-"""The carrotweed images and class masks, and folds over whole images.
+"""The labelled image sets (carrotweed, cwfid) as class masks, and folds over whole images.
+
+Class masks are uint8: 0 soil / 1 weed / 2 crop, and :data:`UNLABELLED` (255) where the set does
+not say (cwfid leaves some plants unannotated): training and scoring skip those pixels.
 
 Cross-validation splits images, never pixels: neighbouring pixels of one image are nearly the
 same sample, so a pixel split leaks the test set into training.
@@ -12,7 +15,10 @@ import cv2
 import numpy as np
 
 SOIL, WEED, CROP = 0, 1, 2
+UNLABELLED = 255
 CLASS_NAMES = ("soil", "weed", "crop")
+#: The sets :func:`load_labelled` reads, and the colour of their images.
+DATASETS = {"carrotweed": "rgb", "cwfid": "false_colour"}
 
 
 def load_carrotweed(
@@ -51,6 +57,78 @@ def load_carrotweed(
         images.append(bgr)
         masks.append(lab)
     return list(names), images, masks
+
+
+def load_cwfid(
+    data_dir: str | Path, names: list[str] | None = None
+) -> tuple[list[str], list[np.ndarray], list[np.ndarray]]:
+    """Read cwfid images (false colour R/NIR/R, BGR uint8) and their class masks.
+
+    The class mask is built from ``annotations/NNN_annotation.png`` (green = crop, red = weed)
+    and ``masks/NNN_mask.png`` (0 = plant, 255 = soil): annotated plant pixels take their class,
+    soil is 0, and plant pixels no annotation covers are :data:`UNLABELLED`.
+
+    Args:
+        data_dir: the ``cwfid`` folder, holding ``images/``, ``masks/`` and ``annotations/``.
+        names: image numbers (``NNN``) to read; default all, sorted.
+
+    Raises:
+        FileNotFoundError: the folder, an image, its mask or its annotation is missing.
+        ValueError: sizes differ, or an annotation has colours other than black, green, red.
+    """
+    root = Path(data_dir)
+    if not (root / "annotations").is_dir() or not (root / "masks").is_dir():
+        raise FileNotFoundError(f"{root}: no annotations/ and masks/ folders (a cwfid folder is "
+                                "expected)")  # fmt: skip
+    if names is None:
+        names = sorted(
+            p.name.split("_")[0] for p in (root / "annotations").glob("*_annotation.png")
+        )
+    images, masks = [], []
+    for name in names:
+        bgr = cv2.imread(str(root / "images" / f"{name}_image.png"), cv2.IMREAD_COLOR)
+        ann = cv2.imread(str(root / "annotations" / f"{name}_annotation.png"), cv2.IMREAD_COLOR)
+        veg = cv2.imread(str(root / "masks" / f"{name}_mask.png"), cv2.IMREAD_GRAYSCALE)
+        if bgr is None or ann is None or veg is None:
+            raise FileNotFoundError(f"{root}: cannot read the image, mask or annotation of {name}")
+        if ann.shape != bgr.shape or veg.shape != bgr.shape[:2]:
+            raise ValueError(f"{root}: {name}'s image, mask and annotation sizes differ")
+        crop = (ann[..., 1] > 127) & (ann[..., 2] <= 127)
+        weed = (ann[..., 2] > 127) & (ann[..., 1] <= 127)
+        other = ann.any(axis=2) & ~crop & ~weed
+        if other.any():
+            raise ValueError(f"{root}/annotations/{name}_annotation.png: {int(other.sum())} "
+                             "pixels neither black, green (crop) nor red (weed)")  # fmt: skip
+        lab = np.where(veg < 128, UNLABELLED, SOIL).astype(np.uint8)
+        lab[weed] = WEED
+        lab[crop] = CROP
+        images.append(bgr)
+        masks.append(lab)
+    return list(names), images, masks
+
+
+def detect_dataset(data_dir: str | Path) -> str:
+    """Return which set a folder holds ("carrotweed": class_masks/; "cwfid": annotations/).
+
+    Raises:
+        FileNotFoundError: neither layout.
+    """
+    root = Path(data_dir)
+    if (root / "class_masks").is_dir():
+        return "carrotweed"
+    if (root / "annotations").is_dir() and (root / "masks").is_dir():
+        return "cwfid"
+    raise FileNotFoundError(f"{root}: neither a carrotweed folder (class_masks/) nor a cwfid "
+                            "folder (annotations/ and masks/)")  # fmt: skip
+
+
+def load_labelled(
+    data_dir: str | Path,
+) -> tuple[str, list[str], list[np.ndarray], list[np.ndarray]]:
+    """Return (set name, names, images, class masks) of a carrotweed or cwfid folder."""
+    kind = detect_dataset(data_dir)
+    loader = load_carrotweed if kind == "carrotweed" else load_cwfid
+    return (kind, *loader(data_dir))
 
 
 def image_folds(n_images: int, k: int, *, seed: int = 0) -> list[tuple[list[int], list[int]]]:

@@ -15,17 +15,29 @@ from .net import SegmenterConfig, SegmenterNet
 _FORMAT = "wdopt-learned-segmenter/1"
 
 
-def _check_frame(frame: np.ndarray, what: str) -> None:
+def is_false_colour(frame: np.ndarray) -> bool:
+    """True when the first and last channels are identical (cwfid's R/NIR/R composites), on a
+    7-px lattice of the frame (a natural photo has them equal only if it is grey)."""
+    sample = frame[::7, ::7]
+    return bool(np.array_equal(sample[..., 0], sample[..., 2]))
+
+
+def _check_frame(frame: np.ndarray, what: str, colour: str) -> None:
     if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
         raise ValueError(
             f"{what}: expected an (H, W, 3) uint8 BGR image, got {frame.shape} {frame.dtype}"
         )
-    sample = frame[::7, ::7]
-    if np.array_equal(sample[..., 0], sample[..., 2]):
+    false = is_false_colour(frame)
+    if colour == "rgb" and false:
         raise ValueError(
             f"{what}: false-colour image (blue and red channels identical, like cwfid's R/NIR/R "
-            "composites); the learned segmenter is trained on natural-colour RGB photos and "
-            "refuses it"
+            "composites); this segmenter is trained on natural-colour RGB photos and refuses it "
+            "(train one on false-colour images: wdopt train-segmenter --data <cwfid folder>)"
+        )
+    if colour == "false_colour" and not false:
+        raise ValueError(
+            f"{what}: natural-colour image (blue and red channels differ); this segmenter is "
+            "trained on false-colour R/NIR/R composites (cwfid) and refuses it"
         )
 
 
@@ -41,6 +53,22 @@ class LearnedSegmenter:
         self.net = net.eval()
         self.config = config
         self.meta = dict(meta or {})
+        self._frozen: torch.jit.ScriptModule | None = None
+
+    def inference_module(self) -> torch.jit.ScriptModule:
+        """Return the frozen TorchScript of the whole inference (built once, then reused).
+
+        Freezing folds the batch norms into the convolutions and inlines the weights: 31 ms
+        against 44 ms eager per 640x480 frame on one core (benchmarks/bench_segmenter.py). Its
+        classes equal the eager net's except where two logits tie to float rounding.
+        """
+        if self._frozen is None:
+            with warnings.catch_warnings():
+                # torch 2.13 marks TorchScript deprecated in favour of torch.export; see
+                # export_torchscript for why this still uses it.
+                warnings.simplefilter("ignore", DeprecationWarning)
+                self._frozen = torch.jit.freeze(torch.jit.script(self.net.eval()))
+        return self._frozen
 
     @property
     def device(self) -> torch.device:
@@ -56,14 +84,14 @@ class LearnedSegmenter:
         if not frames:
             raise ValueError("predict_batch: no frames")
         for i, f in enumerate(frames):
-            _check_frame(np.asarray(f), f"frame {i}")
+            _check_frame(np.asarray(f), f"frame {i}", self.config.colour)
             if f.shape != frames[0].shape:
                 raise ValueError(
                     f"frame {i}: size {f.shape} differs from frame 0's {frames[0].shape}"
                 )
         x = torch.from_numpy(np.ascontiguousarray(np.stack(frames))).to(self.device)
         with torch.inference_mode():
-            return self.net(x).cpu().numpy()
+            return self.inference_module()(x).cpu().numpy()
 
     def predict_classes(self, frame_bgr: np.ndarray) -> np.ndarray:
         """Return the class image (H, W) uint8 (0 soil, 1 weed, 2 crop) of one BGR frame."""
@@ -106,18 +134,18 @@ class LearnedSegmenter:
             return torch.jit.load(str(path), map_location="cpu")
 
     def export_torchscript(self, path: str | Path) -> Path:
-        """Write the whole inference (uint8 BGR (B, H, W, 3) -> (B, H, W) uint8) as TorchScript.
+        """Write the whole inference (uint8 BGR (B, H, W, 3) -> (B, H, W) uint8) as frozen
+        TorchScript (:meth:`inference_module`).
 
-        TorchScript rather than ONNX: it runs from torch alone (no extra runtime), keeps the
-        preprocessing's dynamic frame size, and loads with ``torch.jit.load`` in C++ or Python.
+        TorchScript rather than ONNX: it runs from torch alone (no extra runtime: ONNX would need
+        onnxruntime beside torch), keeps the preprocessing's dynamic frame size and batch, and
+        loads with ``torch.jit.load`` in C++ (libtorch) or Python. torch 2.13 marks TorchScript
+        deprecated in favour of ``torch.export``; an exported program (.pt2) needs its dynamic
+        height, width and batch declared with constraints (multiples of 2**depth after the
+        resize) and AOTInductor a C++ compiler on the robot, which this small net does not
+        repay yet.
         """
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        with warnings.catch_warnings():
-            # torch 2.13 marks TorchScript deprecated in favour of torch.export; it still loads
-            # in libtorch and Python, and torch.export's (.pt2) dynamic frame sizes are not
-            # worth its constraints for this small net yet.
-            warnings.simplefilter("ignore", DeprecationWarning)
-            scripted = torch.jit.script(self.net.eval())
-            scripted.save(str(p))
+        self.inference_module().save(str(p))
         return p

@@ -16,6 +16,7 @@ import torch.nn.functional as F  # noqa: N812 (torch convention)
 from torch import nn
 
 N_CLASSES = 3
+COLOURS = ("rgb", "false_colour")
 _MEAN = (0.45, 0.45, 0.40)  # rough RGB statistics of the field photos
 _STD = (0.20, 0.20, 0.20)
 
@@ -28,15 +29,22 @@ class SegmenterConfig:
         width: channels of the first level (doubled at each of the ``depth`` levels below it).
         depth: number of 2x down-samplings; the padded input is a multiple of 2**depth.
         input_scale: the frame is resized by this factor before the network (0 < s <= 1).
-        use_exg: add the excess-green channel.
+        use_exg: add the excess-green channel (on cwfid's R/NIR/R it is 2 NIR - 2 R over the
+            channel sum: a normalised vegetation index).
+        colour: the frames it takes: "rgb" (natural colour, carrotweed) or "false_colour"
+            (R/NIR/R with identical first and last channels, cwfid); the model refuses the other.
     """
 
     width: int = 8
     depth: int = 3
     input_scale: float = 0.5
     use_exg: bool = True
+    colour: str = "rgb"
 
     def __post_init__(self) -> None:
+        if self.colour not in COLOURS:
+            raise ValueError(f"SegmenterConfig.colour must be one of {list(COLOURS)}, "
+                             f"got {self.colour!r}")  # fmt: skip
         if self.width < 1:
             raise ValueError(f"SegmenterConfig.width must be >= 1, got {self.width}")
         if not 1 <= self.depth <= 5:
@@ -134,9 +142,13 @@ class SegmenterNet(nn.Module):
         h, w = bgr.shape[1], bgr.shape[2]
         rgb = bgr.flip(-1).permute(0, 3, 1, 2).float() / 255.0
         if self.input_scale != 1.0:
-            rgb = F.interpolate(
-                rgb, scale_factor=self.input_scale, mode="area", recompute_scale_factor=False
-            )
+            k = int(round(1.0 / self.input_scale))  # noqa: RUF046 (TorchScript: round is float)
+            if abs(k * self.input_scale - 1.0) < 1e-9 and h % k == 0 and w % k == 0:
+                rgb = F.avg_pool2d(rgb, k)  # = "area" for a whole factor, in a third the time
+            else:
+                rgb = F.interpolate(
+                    rgb, scale_factor=self.input_scale, mode="area", recompute_scale_factor=False
+                )
         out = self.logits(rgb)
         if out.shape[2] != h or out.shape[3] != w:
             out = F.interpolate(out, size=[h, w], mode="bilinear", align_corners=False)

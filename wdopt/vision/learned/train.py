@@ -18,8 +18,8 @@ import torch
 import torch.nn.functional as F  # noqa: N812 (torch convention)
 
 from .augment import IGNORE, augment_batch, make_augmentation
-from .data import CLASS_NAMES
-from .model import LearnedSegmenter
+from .data import CLASS_NAMES, UNLABELLED
+from .model import LearnedSegmenter, is_false_colour
 from .net import N_CLASSES, SegmenterConfig, SegmenterNet
 
 
@@ -37,7 +37,9 @@ def _prepare(
             lab = cv2.resize(lab, size, interpolation=cv2.INTER_NEAREST)
         rgb = np.ascontiguousarray(bgr[..., ::-1].transpose(2, 0, 1))
         xs.append(torch.from_numpy(rgb).float() / 255.0)
-        ys.append(torch.from_numpy(lab.astype(np.int64)))
+        y = lab.astype(np.int64)
+        y[lab == UNLABELLED] = IGNORE
+        ys.append(torch.from_numpy(y))
     return xs, ys
 
 
@@ -45,7 +47,8 @@ def class_weights(labels: Sequence[torch.Tensor]) -> torch.Tensor:
     """Return cross-entropy weights ~ 1/sqrt(class frequency), mean 1 (rare weeds count more)."""
     counts = torch.zeros(N_CLASSES)
     for y in labels:
-        counts += torch.bincount(y.flatten(), minlength=N_CLASSES)[:N_CLASSES].float()
+        known = y[y >= 0]
+        counts += torch.bincount(known.flatten(), minlength=N_CLASSES)[:N_CLASSES].float()
     w = (counts.sum() / counts.clamp_min(1.0)).sqrt()
     return w / w.mean()
 
@@ -66,10 +69,12 @@ def _crops(
 
 
 def iou_per_class(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
-    """Return the IoU of each class (soil, weed, crop) of one or more class images."""
+    """Return the IoU of each class (soil, weed, crop) of one or more class images; pixels
+    ``true`` marks :data:`~.data.UNLABELLED` count for no class."""
+    known = true != UNLABELLED
     out = {}
     for k, name in enumerate(CLASS_NAMES):
-        union = int(((pred == k) | (true == k)).sum())
+        union = int((((pred == k) | (true == k)) & known).sum())
         out[name] = int(((pred == k) & (true == k)).sum()) / union if union else float("nan")
     return out
 
@@ -88,7 +93,8 @@ def train_segmenter(
     val: tuple[Sequence[np.ndarray], Sequence[np.ndarray]] | None = None,
     progress: bool = True,
 ) -> tuple[LearnedSegmenter, dict[str, Any]]:
-    """Train a segmenter on BGR ``images`` and class ``masks`` (0 soil / 1 weed / 2 crop).
+    """Train a segmenter on BGR ``images`` and class ``masks`` (0 soil / 1 weed / 2 crop, 255
+    unlabelled: skipped by the loss).
 
     Each step draws ``batch`` random ``crop_px`` crops (at network resolution) from the images,
     augments them (:mod:`.augment`) and takes an AdamW step on the class-weighted cross-entropy;
@@ -121,6 +127,11 @@ def train_segmenter(
     from tqdm.auto import tqdm
 
     cfg = config or SegmenterConfig()
+    for i, img in enumerate(images):
+        if is_false_colour(img) != (cfg.colour == "false_colour"):
+            kind = "false-colour (R/NIR/R)" if is_false_colour(img) else "natural-colour"
+            raise ValueError(f"train_segmenter: image {i} is {kind} but config.colour is "
+                             f"{cfg.colour!r}")  # fmt: skip
     xs, ys = _prepare(images, masks, cfg.input_scale)
     weights = class_weights(ys)
     was_deterministic = torch.are_deterministic_algorithms_enabled()
@@ -178,7 +189,8 @@ def _validate(
     with torch.inference_mode():
         for x, y, lab in zip(vx, vy, val[1], strict=True):
             logits = net.logits(x[None])
-            losses.append(float(F.cross_entropy(logits, y[None], weight=weights)))
+            losses.append(float(F.cross_entropy(logits, y[None], weight=weights,
+                                                ignore_index=IGNORE)))  # fmt: skip
             full = F.interpolate(logits, size=list(lab.shape), mode="bilinear", align_corners=False)
             preds.append(full.argmax(dim=1)[0].to(torch.uint8).numpy())
     trues = list(val[1])
