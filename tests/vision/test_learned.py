@@ -234,3 +234,77 @@ def test_demo_vision_uses_the_cached_model_and_writes_figures(monkeypatch, tmp_p
     assert all(0.0 <= float(v) <= 1.0 for ln in lines for v in ln.split("|")[3:6])
     none, msg = run_vision(tmp_path / "v2", lines_seen.append, data_dir=tmp_path)
     assert none == [] and "skipped" in msg[0]
+
+
+def test_corrupt_model_files_are_named(tiny, tmp_path) -> None:
+    path = tiny[0].save(tmp_path / "m.pt")
+    cfg = Path(f"{path}.json")
+    good = cfg.read_text()
+    cfg.write_text("{not json")
+    with pytest.raises(ValueError, match="not a learned segmenter config"):
+        LearnedSegmenter.load(path)
+    cfg.write_text(good.replace('"width": 4', '"width": -1'))
+    with pytest.raises(ValueError, match="bad config"):
+        LearnedSegmenter.load(path)
+    cfg.write_text(good.replace('"width": 4', '"width": 5'))  # weights of another shape
+    with pytest.raises(ValueError, match="not of this config"):
+        LearnedSegmenter.load(path)
+    cfg.write_text(good)
+    path.write_bytes(path.read_bytes()[:100])  # truncated weights
+    with pytest.raises(ValueError, match="weights unreadable"):
+        LearnedSegmenter.load(path)
+    assert not list(tmp_path.glob(".*tmp"))  # the save left no temporary file
+
+
+@pytest.mark.slow
+def test_a_rig_names_its_segmenter_and_refused_frames_are_bad_frames(
+    cwfid_crops, crops, tiny, tmp_path, monkeypatch, capsys
+):
+    """[vision] segmenter = a false-colour model: the Xiong and Zhang pipelines run it on cwfid
+    frames and answer "bad_frame" (not a traceback) for a natural-colour one, and the reverse
+    for the default RGB model through `wdopt detect --class-masks`."""
+    import cv2
+
+    from wdopt import rigs
+    from wdopt.cli._main import main
+    from wdopt.vision import build_pipeline
+
+    _, images, masks = cwfid_crops
+    fc = SegmenterConfig(width=2, depth=1, colour="false_colour")
+    model, _ = train_segmenter(images, masks, epochs=1, steps_per_epoch=1, crop_px=32, batch=2,
+                               config=fc, progress=False)  # fmt: skip
+    model.save(tmp_path / "models" / "fc.pt")
+    root = Path(__file__).resolve().parents[2]
+    for name in ("xiong2017_laser", "zhang2025_corn"):
+        text = (root / "rigs" / f"{name}.toml").read_text()
+        path = tmp_path / f"{name}.toml"
+        path.write_text(
+            text.replace(
+                "[vision]\n", '[vision]\nseparator = "learned"\nsegmenter = "models/fc.pt"\n', 1
+            )
+        )
+        rig = rigs.load(path)
+        assert rig.vision.segmenter == str(tmp_path / "models" / "fc.pt")
+        pipe = build_pipeline(rig)
+        assert pipe.learned.config.colour == "false_colour"
+        cam = rig.camera
+        size = (int(cam.image_width_px), int(cam.image_height_px))
+        fc_frame = cv2.resize(images[0], size)
+        assert pipe.process(fc_frame).status != "bad_frame"
+        res = pipe.process(cv2.resize(crops[0][0], size))
+        assert res.status == "bad_frame" and "natural-colour image" in res.message
+        path.write_text(text.replace("[vision]\n", '[vision]\nsegmenter = "models/fc.pt"\n', 1))
+        with pytest.raises(ValueError, match="needs separator = 'learned'"):
+            rigs.load(path)
+    monkeypatch.setenv("WDOPT_CACHE_DIR", str(tmp_path / "cache"))
+    tiny[0].save(default_weights_path())  # the default: a natural-colour model
+    img = tmp_path / "fc.png"
+    cv2.imwrite(str(img), images[0])
+    code = main(["detect", "--rig", str(root / "rigs" / "xiong2017_laser.toml"), str(img),
+                 "--class-masks", str(tmp_path / "cm"), "--separator", "learned"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 1 and "bad_frame" in out and "false-colour" in out  # the pipeline's own
+    code = main(["detect", "--rig", str(root / "rigs" / "li2015_intrarow.toml"), str(img),
+                 "--class-masks", str(tmp_path / "cm"), "--separator", "learned"])  # fmt: skip
+    out = capsys.readouterr().out  # Li's pipeline runs; only the class mask is refused
+    assert code == 1 and "no class mask" in out and "false-colour" in out

@@ -42,6 +42,8 @@ def detect_line(r: dict[str, Any]) -> str:
         line += f", {r['timing_ms']['median']:.2f} ms median"
     if r.get("message"):
         line += f" ({r['message']})"
+    if r.get("class_mask_error"):
+        line += f"; no class mask: {r['class_mask_error']}"
     return line
 
 

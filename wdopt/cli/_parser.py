@@ -277,8 +277,9 @@ def _add_train_segmenter(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, metavar="DIR",
                    help="a carrotweed or cwfid folder (found by its layout)")  # fmt: skip
     p.add_argument("--out", required=True, metavar="MODEL", help="weights file to write (.pt)")
-    p.add_argument("--epochs", type=positive_int, default=24,
-                   help="epochs of 20 batches (default 24: ~3 min on one CPU core)")  # fmt: skip
+    p.add_argument("--epochs", type=positive_int, default=60,
+                   help="epochs of --steps-per-epoch batches (default 60: ~6 min on one CPU "
+                   "core, the default model's length)")  # fmt: skip
     p.add_argument("--threads", type=positive_int, default=1,
                    help="torch CPU threads (default 1: on a busy 2-core machine more threads "
                    "stall on each other)")  # fmt: skip

@@ -22,6 +22,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from wdopt import rigs
+    from wdopt.vision.ops import FrameError
     from wdopt.vision.separators import class_mask
 
     rig = rigs.load(args.rig)
@@ -64,8 +65,12 @@ def run(args: argparse.Namespace) -> int:
             cv2.imwrite(str(Path(args.masks) / f"{stem}.png"), pipe.plant_mask(frame))
         if classes is not None and res.status != "bad_frame":
             name, owner = classes
-            out = class_mask(name, frame, owner)
-            cv2.imwrite(str(Path(args.class_masks) / f"{stem}.png"), out)
+            try:
+                out = class_mask(name, frame, owner)
+                cv2.imwrite(str(Path(args.class_masks) / f"{stem}.png"), out)
+            except FrameError as exc:  # e.g. the learned model refuses a false-colour frame
+                failed += 1
+                entry["class_mask_error"] = str(exc)
         if args.overlay:
             cv2.imwrite(str(Path(args.overlay) / f"{stem}.png"), draw_overlay(frame, entry))
         results.append(entry)
@@ -121,12 +126,13 @@ def _pipelines(rig: Any, args: argparse.Namespace) -> tuple[Any, tuple[str, Any]
                            f"with --separator ({', '.join(SEPARATOR_NAMES)})")  # fmt: skip
         need = NEEDS[name]
         if need is None:  # learned: the pipeline's segmenter, else the default one (once)
+            path = vision.segmenter if vision is not None else None
             owner = pipe if getattr(pipe, "learned", None) is not None else SimpleNamespace(
-                learned=learned_segmenter())  # fmt: skip
+                learned=learned_segmenter(path))  # fmt: skip
         elif need == own:
             owner = pipe
         else:
             owner = build_pipeline(rig, pipeline=need, rig_vision=False)
-    except (ValueError, SeparatorUnavailableError) as exc:
+    except (ValueError, FileNotFoundError, SeparatorUnavailableError) as exc:
         raise CliError(str(exc)) from None
     return pipe, (name, owner)

@@ -152,9 +152,13 @@ def _vision(source: str, v: dict[str, Any]) -> Vision:
     if (v.get("index") == "fitted") != (path is not None):
         raise ValueError(f"{source}: [vision] index = 'fitted' and fitted_index go together "
                          f"(got index={v.get('index')!r}, fitted_index={path!r})")  # fmt: skip
-    if path is not None:
-        p = Path(path).expanduser()
-        v = {**v, "fitted_index": str(p if p.is_absolute() else Path(source).parent / p)}
+    if v.get("segmenter") is not None and v.get("separator") != "learned":
+        raise ValueError(f"{source}: [vision] segmenter names the learned separator's model; it "
+                         f"needs separator = 'learned' (got {v.get('separator')!r})")  # fmt: skip
+    for key in ("fitted_index", "segmenter"):  # paths relative to the rig file
+        if v.get(key) is not None:
+            p = Path(v[key]).expanduser()
+            v = {**v, key: str(p if p.is_absolute() else Path(source).parent / p)}
     return Vision(**v)
 
 

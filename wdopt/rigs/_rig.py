@@ -60,6 +60,7 @@ class Vision(eqx.Module):
     threshold_value: float | None = eqx.field(static=True, default=None)
     separator: str | None = eqx.field(static=True, default=None)
     fitted_index: str | None = eqx.field(static=True, default=None)
+    segmenter: str | None = eqx.field(static=True, default=None)
     aim: str | None = eqx.field(static=True, default=None)
     aim_clearance_m: float | None = eqx.field(static=True, default=None)
 

@@ -200,6 +200,9 @@ SECTIONS: tuple[Section, ...] = (
             # The crop/weed separator (wdopt.vision.separators), checked against the pipeline
             # when one is built; absent = the pipeline's classical rule.
             _opt("separator", kind="str"),
+            # The learned separator's model (a LearnedSegmenter file, relative to the rig file);
+            # absent = the default model of the user's cache.
+            _opt("segmenter", kind="str"),
             # Where a weed's target is (wdopt.vision.aim; the Xiong pipeline): "centroid" (the
             # paper) or "clear" (innermost weed pixel at least aim_clearance from the crops).
             _opt("aim", kind="str", choices=("centroid", "clear")),

@@ -55,6 +55,9 @@ class Xiong2017Options:
         separator: the crop/weed separation step: None or "xiong2017" (default): the erosion and
             dilation above; "learned": the classes of the learned segmenter's class mask
             (:mod:`wdopt.vision.separators`), which replaces steps 3-4.
+        segmenter_path: the saved :class:`~wdopt.vision.learned.model.LearnedSegmenter` of
+            ``separator="learned"`` (a cwfid model for false-colour frames, say); None = the
+            default model of the user's cache.
         aim: where a weed's target point is: "centroid" (default, the paper's) or "clear": the
             weed pixel deepest inside the weed among those at least ``aim_clearance_m`` from
             every crop pixel (:mod:`wdopt.vision.aim`); a weed with no such pixel is not a
@@ -80,6 +83,7 @@ class Xiong2017Options:
     shape_rule: ShapeRule = field(default_factory=ShapeRule)
     mapper_capacity: int = 128
     separator: str | None = None
+    segmenter_path: str | None = None
     aim: Literal["centroid", "clear"] = "centroid"
     aim_clearance_m: float = 0.005
 

@@ -66,6 +66,8 @@ class Zhang2025Options:
         separator: the crop/weed step: None or "zhang2025" (default): the weed erosion above;
             "learned": the stems are found on the learned segmenter's crop pixels
             (:mod:`wdopt.vision.separators`), with no weed erosion.
+        segmenter_path: the saved learned segmenter of ``separator="learned"``; None = the
+            default model of the user's cache.
     """
 
     overlap: float = 0.4
@@ -94,6 +96,7 @@ class Zhang2025Options:
     merge_radius_m: float = 0.08
     reuse_stem_within_m: float = 0.001
     separator: str | None = None
+    segmenter_path: str | None = None
 
     def __post_init__(self) -> None:
         check_index_option(self.index, self.fitted_index_path, ops.INDICES, "zhang2025")

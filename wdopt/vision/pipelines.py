@@ -65,6 +65,8 @@ def build_pipeline(
                 settings[key] = value
         if rig.vision.fitted_index is not None:
             settings["fitted_index_path"] = rig.vision.fitted_index
+        if rig.vision.segmenter is not None:
+            settings["segmenter_path"] = rig.vision.segmenter
     settings.update(options)
     if settings.get("separator") is not None:
         where = f"{rig.source}: [vision] separator" if "separator" not in options else "separator"

@@ -33,21 +33,24 @@ class SeparatorUnavailableError(RuntimeError):
     """The chosen separator needs a package or model that is not available."""
 
 
-def learned_segmenter() -> Any:
-    """Return the default :class:`LearnedSegmenter` (trained into the user's cache if missing).
+def learned_segmenter(path: str | None = None) -> Any:
+    """Return the :class:`LearnedSegmenter` saved at ``path``, or, for None, the default one
+    (trained into the user's cache if missing).
 
     Raises:
         SeparatorUnavailableError: ``wdopt.vision.learned`` (or torch under it) cannot be imported.
+        FileNotFoundError, ValueError: ``path`` is missing or not a saved segmenter.
     """
     try:
         from wdopt.vision.learned.cache import default_segmenter
+        from wdopt.vision.learned.model import LearnedSegmenter
     except ImportError as exc:
         raise SeparatorUnavailableError(
             "separator 'learned' needs wdopt.vision.learned.cache.default_segmenter and "
             f"wdopt.vision.learned.model.LearnedSegmenter, which cannot be imported ({exc}); "
             f"use a classical separator ({', '.join(CLASSICAL)})"
         ) from exc
-    return default_segmenter()
+    return default_segmenter() if path is None else LearnedSegmenter.load(path)
 
 
 def _check_classes(mask: Any, shape: tuple[int, int], what: str) -> np.ndarray:
@@ -104,7 +107,7 @@ def learned_classes(frame_bgr: np.ndarray, pipeline: Any = None) -> np.ndarray:
 
     Raises:
         SeparatorUnavailableError: the learned package is missing.
-        ops.FrameError: a bad frame.
+        ops.FrameError: a bad frame, or one the model refuses (the other colour kind).
     """
     from wdopt.vision import ops
 
@@ -112,7 +115,11 @@ def learned_classes(frame_bgr: np.ndarray, pipeline: Any = None) -> np.ndarray:
     seg = getattr(pipeline, "learned", None) if pipeline is not None else None
     if seg is None:
         seg = learned_segmenter()
-    return _check_classes(seg.predict_classes(bgr), bgr.shape[:2], LEARNED)
+    try:
+        classes = seg.predict_classes(bgr)
+    except ValueError as exc:  # the model refuses the frame (e.g. false colour for an RGB model)
+        raise ops.FrameError(f"learned separator: {exc}") from None
+    return _check_classes(classes, bgr.shape[:2], LEARNED)
 
 
 SEPARATORS: dict[str, Callable[[np.ndarray, Any], np.ndarray]] = {

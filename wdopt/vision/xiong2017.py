@@ -141,7 +141,9 @@ class Xiong2017Pipeline:
         self._hsv = (
             HsvMasker(self.options.hsv) if self.options.uses_hsv and self.options.hsv else None
         )
-        self.learned = learned_segmenter() if self.options.uses_learned else None
+        self.learned = (
+            learned_segmenter(self.options.segmenter_path) if self.options.uses_learned else None
+        )
         self._fitted = (
             load_for_options(self.options.index, self.options.fitted_index_path)
             if self._hsv is None
@@ -229,7 +231,11 @@ class Xiong2017Pipeline:
                 else scaled_camera(self._rig_camera, w, h)
             )
         if self.learned is not None and not classical:
-            return self._run_learned(bgr, keep_masks=keep_masks)
+            try:
+                return self._run_learned(bgr, keep_masks=keep_masks)
+            except ops.FrameError as exc:  # the model refuses it (the other colour kind)
+                self.faults += 1
+                return FrameResult("bad_frame", message=str(exc)), None
         o, sep = self.options, self._sep
         plant = sep.clean(self._raw_mask(bgr), median_px=o.median_px, fill_holes=o.fill_holes)
         if not cv2.countNonZero(plant):

@@ -157,7 +157,11 @@ class Zhang2025Pipeline:
         self.rig_camera = camera
         self.options = options or Zhang2025Options()
         self.faults = 0
-        self.learned = learned_segmenter() if self.options.separator == "learned" else None
+        self.learned = (
+            learned_segmenter(self.options.segmenter_path)
+            if self.options.separator == "learned"
+            else None
+        )
         self._fitted = load_for_options(self.options.index, self.options.fitted_index_path)
         self._setup = self._build(camera)
         self.reset()
@@ -327,6 +331,12 @@ class Zhang2025Pipeline:
         """
         try:
             frame = ops.check_frame(frame_bgr)
+            check = getattr(self.learned, "check_frame", None)
+            if check is not None:  # refused before the strip is touched
+                try:
+                    check(frame)
+                except ValueError as exc:
+                    raise ops.FrameError(f"learned separator: {exc}") from None
         except ops.FrameError as e:
             self.faults += 1
             out = {"stitch_status": "skipped", "plant_spacing_m": []}

@@ -15,8 +15,9 @@ from .model import LearnedSegmenter
 
 ENV_VAR = "WDOPT_CACHE_DIR"
 DATA_ENV_VAR = "WDOPT_DATA_DIR"
-# Default training length: a few minutes on a 2-core CPU.
-DEFAULT_EPOCHS = 24
+# Default training length: about six minutes on one core (the CV study: held-out IoU still
+# rising at 24 epochs, flat by 60).
+DEFAULT_EPOCHS = 60
 DEFAULT_SEED = 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -70,6 +71,11 @@ class LearnedSegmenter:
                 self._frozen = torch.jit.freeze(torch.jit.script(self.net.eval()))
         return self._frozen
 
+    def check_frame(self, frame: np.ndarray, what: str = "frame") -> None:
+        """Raise ValueError unless ``frame`` is an (H, W, 3) uint8 BGR image of the colour kind
+        this model takes (natural colour, or cwfid-like false colour)."""
+        _check_frame(np.asarray(frame), what, self.config.colour)
+
     @property
     def device(self) -> torch.device:
         return next(self.net.parameters()).device
@@ -98,12 +104,22 @@ class LearnedSegmenter:
         return self.predict_batch([frame_bgr])[0]
 
     def save(self, path: str | Path) -> Path:
-        """Write the state dict to ``path`` and the config to ``path`` + ``.json``."""
+        """Write the state dict to ``path`` and the config to ``path`` + ``.json``.
+
+        Each file is written beside itself and renamed into place, config last: a run killed
+        while saving leaves the old model or no model (:meth:`load` needs both), never half a one.
+        """
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        torch.save(self.net.state_dict(), p)
+        cfg = Path(f"{p}.json")
+        cfg.unlink(missing_ok=True)  # no config: not loadable until both files are new
+        tmp = p.with_name(f".{p.name}.tmp")
+        torch.save(self.net.state_dict(), tmp)
+        os.replace(tmp, p)
         doc = {"format": _FORMAT, "config": self.config.to_dict(), "meta": self.meta}
-        Path(f"{p}.json").write_text(json.dumps(doc, indent=1))
+        tmp_cfg = p.with_name(f".{p.name}.json.tmp")
+        tmp_cfg.write_text(json.dumps(doc, indent=1))
+        os.replace(tmp_cfg, cfg)
         return p
 
     @classmethod
@@ -112,18 +128,30 @@ class LearnedSegmenter:
 
         Raises:
             FileNotFoundError: the weights or their ``.json`` config are missing.
-            ValueError: the config is not this format.
+            ValueError: the config is not this format, or the weights are corrupt or of
+                another shape.
         """
         p = Path(path)
         cfg_path = Path(f"{p}.json")
         if not p.is_file() or not cfg_path.is_file():
             raise FileNotFoundError(f"{p}: learned segmenter weights or {cfg_path.name} missing")
-        doc = json.loads(cfg_path.read_text())
-        if doc.get("format") != _FORMAT:
-            raise ValueError(f"{cfg_path}: format {doc.get('format')!r}, expected {_FORMAT!r}")
-        config = SegmenterConfig(**doc["config"])
+        try:
+            doc = json.loads(cfg_path.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{cfg_path}: not a learned segmenter config ({exc})") from None
+        if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
+            got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+            raise ValueError(f"{cfg_path}: format {got!r}, expected {_FORMAT!r}")
+        try:
+            config = SegmenterConfig(**doc["config"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{cfg_path}: bad config ({exc})") from None
         net = SegmenterNet(config)
-        net.load_state_dict(torch.load(p, map_location=device, weights_only=True))
+        try:
+            net.load_state_dict(torch.load(p, map_location=device, weights_only=True))
+        except Exception as exc:  # torch raises several kinds for a corrupt or foreign file
+            raise ValueError(f"{p}: weights unreadable or not of this config "
+                             f"({type(exc).__name__}: {str(exc)[:200]})") from None  # fmt: skip
         return cls(net.to(device), config, doc.get("meta"))
 
     @staticmethod
