@@ -197,10 +197,38 @@ def test_rig_aim_keys_reach_the_xiong_pipeline(tmp_path):
     text = (ROOT / "rigs" / "xiong2017_laser.toml").read_text()
     path = tmp_path / "aim.toml"
     path.write_text(
-        text.replace("[vision]\n", '[vision]\naim = "clear"\naim_clearance_mm = 4\n', 1)
+        text.replace(
+            "[vision]\n", '[vision]\naim = "clear"\naim_clearance_mm = 4\nplant_vote = true\n', 1
+        )
     )
     opts = build_pipeline(rigs.load(path)).options
     assert opts.aim == "clear" and opts.aim_clearance_m == pytest.approx(0.004)
+    assert opts.plant_vote is True
     path.write_text(text.replace("[vision]\n", '[vision]\naim = "middle"\n', 1))
     with pytest.raises(ValueError, match="aim"):
         rigs.load(path)
+
+
+def test_plant_vote_gives_each_plant_its_majority_class(monkeypatch, xiong):
+    classes = np.zeros((40, 60), np.uint8)
+    classes[5:25, 5:25] = sep.CROP
+    classes[5:9, 5:9] = sep.WEED  # a weed fragment on the crop's corner
+    classes[30:36, 40:50] = sep.WEED  # an isolated weed
+    classes[30:34, 10:14] = sep.WEED  # a tie: 8 weed, 8 crop pixels -> crop
+    classes[34:36, 10:14] = sep.CROP
+    classes[36:38, 10:14] = sep.CROP
+    voted = sep.plant_vote(classes)
+    assert (voted[5:25, 5:25] == sep.CROP).all() and (voted[30:36, 40:50] == sep.WEED).all()
+    assert (voted[30:38, 10:14] == sep.CROP).all() and (voted[classes == 0] == 0).all()
+    rig, _, img, labels = xiong
+    truth_classes = truth(labels, XIONG_PLANTS)
+    inner = cv2.distanceTransform((truth_classes == sep.CROP).astype(np.uint8), cv2.DIST_L2, 5)
+    vc, uc = np.unravel_index(int(np.argmax(inner)), inner.shape)  # deep inside a crop
+    assert (truth_classes[vc - 5 : vc + 5, uc - 5 : uc + 5] == sep.CROP).all()
+    truth_classes[vc - 5 : vc + 5, uc - 5 : uc + 5] = sep.WEED  # a 100 px "weed" on a crop
+    fake_learned(monkeypatch, TruthSegmenter(truth_classes))
+    plain = build_pipeline(rig, separator="learned").process(img)
+    voted_run = build_pipeline(rig, separator="learned", plant_vote=True).process(img)
+    on = lambda r: [p for p in r.plants if p.cls == "weed" and abs(p.u_px - uc) < 6  # noqa: E731
+                    and abs(p.v_px - vc) < 6]  # fmt: skip
+    assert len(on(plain)) == 1 and on(voted_run) == []  # the vote does not shoot it

@@ -61,6 +61,7 @@ class Vision(eqx.Module):
     separator: str | None = eqx.field(static=True, default=None)
     fitted_index: str | None = eqx.field(static=True, default=None)
     segmenter: str | None = eqx.field(static=True, default=None)
+    plant_vote: bool | None = eqx.field(static=True, default=None)
     aim: str | None = eqx.field(static=True, default=None)
     aim_clearance_m: float | None = eqx.field(static=True, default=None)
 

@@ -203,6 +203,9 @@ SECTIONS: tuple[Section, ...] = (
             # The learned separator's model (a LearnedSegmenter file, relative to the rig file);
             # absent = the default model of the user's cache.
             _opt("segmenter", kind="str"),
+            # Learned classes: every plant takes its majority class (no shot at weed fragments
+            # on a crop; wdopt.vision.separators.plant_vote).
+            _opt("plant_vote", kind="bool"),
             # Where a weed's target is (wdopt.vision.aim; the Xiong pipeline): "centroid" (the
             # paper) or "clear" (innermost weed pixel at least aim_clearance from the crops).
             _opt("aim", kind="str", choices=("centroid", "clear")),

@@ -58,6 +58,9 @@ class Xiong2017Options:
         segmenter_path: the saved :class:`~wdopt.vision.learned.model.LearnedSegmenter` of
             ``separator="learned"`` (a cwfid model for false-colour frames, say); None = the
             default model of the user's cache.
+        plant_vote: with ``separator="learned"``, give every plant (connected weed and crop
+            pixels) its majority class before the objects are taken
+            (:func:`~wdopt.vision.separators.plant_vote`): no shot at weed fragments on a crop.
         aim: where a weed's target point is: "centroid" (default, the paper's) or "clear": the
             weed pixel deepest inside the weed among those at least ``aim_clearance_m`` from
             every crop pixel (:mod:`wdopt.vision.aim`); a weed with no such pixel is not a
@@ -84,6 +87,7 @@ class Xiong2017Options:
     mapper_capacity: int = 128
     separator: str | None = None
     segmenter_path: str | None = None
+    plant_vote: bool = False
     aim: Literal["centroid", "clear"] = "centroid"
     aim_clearance_m: float = 0.005
 

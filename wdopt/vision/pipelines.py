@@ -59,7 +59,9 @@ def build_pipeline(
     cls, opts_cls = _REGISTRY[name]
     settings: dict[str, Any] = {}
     if rig.vision is not None and rig_vision:
-        for key in ("index", "threshold", "threshold_value", "separator", "aim", "aim_clearance_m"):
+        keys = ("index", "threshold", "threshold_value", "separator", "aim", "aim_clearance_m",
+                "plant_vote")  # fmt: skip
+        for key in keys:
             value = getattr(rig.vision, key)
             if value is not None:
                 settings[key] = value

@@ -42,8 +42,10 @@ def learned_segmenter(path: str | None = None) -> Any:
         FileNotFoundError, ValueError: ``path`` is missing or not a saved segmenter.
     """
     try:
-        from wdopt.vision.learned.cache import default_segmenter
-        from wdopt.vision.learned.model import LearnedSegmenter
+        if path is None:
+            from wdopt.vision.learned.cache import default_segmenter
+        else:
+            from wdopt.vision.learned.model import LearnedSegmenter
     except ImportError as exc:
         raise SeparatorUnavailableError(
             "separator 'learned' needs wdopt.vision.learned.cache.default_segmenter and "
@@ -51,6 +53,24 @@ def learned_segmenter(path: str | None = None) -> Any:
             f"use a classical separator ({', '.join(CLASSICAL)})"
         ) from exc
     return default_segmenter() if path is None else LearnedSegmenter.load(path)
+
+
+def plant_vote(classes: np.ndarray) -> np.ndarray:
+    """Return the class mask with every plant (8-connected component of weed or crop pixels)
+    set to its majority class (ties: crop).
+
+    For a laser this is the safe reading of a per-pixel mask: weed-labelled fragments on a
+    crop's fringe, and weeds grown into a crop, become crop and are not shot (on carrotweed's
+    held-out images it cuts the learned model's weed targets on a crop from 8.4 % to 0.6 %, at
+    0.05 lower weed-object recall; studies/learned_segmenter).
+    """
+    cls = np.asarray(classes)
+    n, comp = cv2.connectedComponents((cls > 0).view(np.uint8), connectivity=8)
+    weed = np.bincount(comp.ravel(), weights=(cls == WEED).ravel(), minlength=n)
+    crop = np.bincount(comp.ravel(), weights=(cls == CROP).ravel(), minlength=n)
+    lut = np.where(weed > crop, WEED, CROP).astype(np.uint8)
+    lut[0] = SOIL
+    return lut[comp]
 
 
 def _check_classes(mask: Any, shape: tuple[int, int], what: str) -> np.ndarray:
@@ -174,6 +194,7 @@ __all__ = [
     "class_mask",
     "learned_classes",
     "learned_segmenter",
+    "plant_vote",
     "xiong2017_classes",
     "zhang2025_classes",
 ]

@@ -57,7 +57,7 @@ from wdopt.vision.frame import (
     Status,
     scaled_camera,
 )
-from wdopt.vision.separators import learned_classes, learned_segmenter
+from wdopt.vision.separators import learned_classes, learned_segmenter, plant_vote
 
 if TYPE_CHECKING:
     from wdopt.rigs import Rig
@@ -292,6 +292,8 @@ class Xiong2017Pipeline:
         """Steps 3-4 replaced by the learned class mask: its crop and weed pixels' objects."""
         assert self.learned is not None
         classes = learned_classes(bgr, self)
+        if self.options.plant_vote:
+            classes = plant_vote(classes)
         sep = self._sep
         np.copyto(sep.plant, (classes > 0).view(np.uint8) * np.uint8(255))
         crop = (classes == 2).view(np.uint8) * np.uint8(255)
