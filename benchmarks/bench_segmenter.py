@@ -7,7 +7,8 @@ Rows, each the median of ``--repeats`` timed calls after warm-up:
 
 * batch-1 latency per 640x480 frame, one CPU thread: the eager ``SegmenterNet``, the frozen
   TorchScript that ``LearnedSegmenter.predict_classes`` runs (batch norms folded), and the
-  exported file loaded back with ``torch.jit.load`` (what a C++ or Python runtime would load);
+  exported file loaded back with ``torch.jit.load`` (what a C++ or Python runtime would load),
+  and the frozen module with ``nearest_output`` (classes at network resolution, repeated);
   beside them the classical ``xiong2017`` separator (``separators.class_mask``) and the whole
   ``Xiong2017Pipeline.process`` on the same frame;
 * batched throughput, frames/s, for batches of 32 frames (one and two threads): what sweeps and
@@ -22,6 +23,7 @@ loads a saved model; without it the default segmenter of the user's cache is use
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import tempfile
 import time
@@ -100,6 +102,8 @@ def main() -> None:
     x1 = torch.from_numpy(frame[None].copy()).to(args.device)
     xb = x1.repeat(args.batch, 1, 1, 1)
     frozen = seg.inference_module()
+    nearest = LearnedSegmenter(copy.deepcopy(seg.net), seg.config, nearest_output=True)
+    frozen_nearest = nearest.inference_module()
     with tempfile.TemporaryDirectory() as tmp:
         loaded = LearnedSegmenter.load_torchscript(seg.export_torchscript(Path(tmp) / "m.ts"))
         if cuda:
@@ -111,6 +115,8 @@ def main() -> None:
                 add("learned eager", 1, 1, median_s(lambda: seg.net(x1), args.repeats, sync))
                 add("learned frozen TorchScript", 1, 1,
                     median_s(lambda: frozen(x1), args.repeats, sync))  # fmt: skip
+                add("learned frozen, nearest output", 1, 1,
+                    median_s(lambda: frozen_nearest(x1), args.repeats, sync))  # fmt: skip
                 add("learned exported file (jit.load)", 1, 1,
                     median_s(lambda: loaded(x1), args.repeats, sync))  # fmt: skip
                 add("learned predict_classes (numpy)", 1, 1,

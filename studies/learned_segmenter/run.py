@@ -143,6 +143,7 @@ def run_fold(k: int, train: list[int], test: list[int], args: argparse.Namespace
 
     from wdopt.vision import separators
     from wdopt.vision.learned import SegmenterConfig, plot_learning_curve, train_segmenter
+    from wdopt.vision.learned.cache import photo_intrinsics
     from wdopt.vision.learned.data import DATASETS, load_labelled
 
     torch.set_num_threads(1)  # 2 threads on a shared 2-core machine stall on each other
@@ -156,9 +157,11 @@ def run_fold(k: int, train: list[int], test: list[int], args: argparse.Namespace
     tr_i, tr_m = [images[i] for i in train], [masks[i] for i in train]
     te_i, te_m = [images[i] for i in test], [masks[i] for i in test]
     cfg = SegmenterConfig(width=args.width, colour=DATASETS[kind])
+    k_px = photo_intrinsics(w, h) if args.camera_aug else None
     model, hist = train_segmenter(tr_i, tr_m, epochs=args.epochs, seed=args.seed + k,
                                   steps_per_epoch=args.steps_per_epoch, val=(te_i, te_m),
-                                  config=cfg, lr=args.lr, progress=args.jobs == 1)  # fmt: skip
+                                  config=cfg, lr=args.lr, progress=args.jobs == 1,
+                                  camera_k_px=k_px)  # fmt: skip
     plot_learning_curve(hist, args.out / f"curve_fold{k}.png")
     import plant_classifier  # this folder (on sys.path as the script's own)
 
@@ -208,6 +211,10 @@ def main() -> None:
                     "2.5x Xiong's 1.97 mm mean pointing error)")  # fmt: skip
     ap.add_argument("--jobs", type=int, default=1, help="folds run in parallel processes")
     ap.add_argument("--plant-steps", type=int, default=600, help="plant_cnn training steps")
+    ap.add_argument("--camera-aug", action="store_true",
+                    help="perspective augmentation by the camera model's rotation "
+                    "homographies (the Xiong camera scaled to the images) instead of kornia's "
+                    "corner shifts")  # fmt: skip
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "out")
     args = ap.parse_args()
     from wdopt.vision.learned import image_folds

@@ -308,3 +308,50 @@ def test_a_rig_names_its_segmenter_and_refused_frames_are_bad_frames(
                  "--class-masks", str(tmp_path / "cm"), "--separator", "learned"])  # fmt: skip
     out = capsys.readouterr().out  # Li's pipeline runs; only the class mask is refused
     assert code == 1 and "no class mask" in out and "false-colour" in out
+
+
+def test_nearest_output_repeats_the_network_resolution_classes(tiny, crops) -> None:
+    import copy
+
+    import torch.nn.functional as F  # noqa: N812
+
+    model = tiny[0]
+    fast = LearnedSegmenter(copy.deepcopy(model.net), model.config, nearest_output=True)
+    frame = crops[0][0]
+    got = fast.predict_classes(frame)
+    x = torch.from_numpy(frame[None].copy()).flip(-1).permute(0, 3, 1, 2).float() / 255.0
+    with torch.inference_mode():
+        low = fast.net.logits(F.avg_pool2d(x, 2)).argmax(dim=1)[0].numpy()
+    np.testing.assert_array_equal(got, np.repeat(np.repeat(low, 2, axis=0), 2, axis=1))
+    assert (got == model.predict_classes(frame)).mean() > 0.9
+    assert model.net.nearest_output is False  # the original model is unchanged
+
+
+def test_rotation_homographies_are_the_cameras_and_train(crops) -> None:
+    from wdopt.vision.learned.augment import rotation_homographies, warp_batch
+
+    k = (500.0, 500.0, 160.0, 120.0)
+    rng = np.random.default_rng(0)
+    eye = rotation_homographies(k, np.array([[10.0, 20.0]]), tilt_deg=0, pan_deg=0, rng=rng)
+    torch.testing.assert_close(eye[0], torch.eye(3))
+    (h_full,) = rotation_homographies(k, np.zeros((1, 2)), tilt_deg=4, pan_deg=0,
+                                      rng=np.random.default_rng(1))  # fmt: skip
+    (h_crop,) = rotation_homographies(k, np.array([[30.0, 40.0]]), tilt_deg=4, pan_deg=0,
+                                      rng=np.random.default_rng(1))  # fmt: skip
+    # The principal point moves along v by fy tan(tilt): the camera model's rotation.
+    p = h_full.double() @ torch.tensor([160.0, 120.0, 1.0], dtype=torch.float64)
+    tilt = np.arctan(float(p[1] / p[2] - 120.0) / 500.0)
+    assert abs(float(p[0] / p[2]) - 160.0) < 1e-3 and 0 < abs(np.rad2deg(tilt)) <= 4
+    q = h_crop.double() @ torch.tensor([130.0, 80.0, 1.0], dtype=torch.float64)  # = (160, 120)
+    assert torch.allclose(q[:2] / q[2] + torch.tensor([30.0, 40.0], dtype=torch.float64),
+                          p[:2] / p[2], atol=1e-3)  # fmt: skip
+    img = torch.rand(1, 3, 32, 32)
+    lab = torch.randint(0, 3, (1, 32, 32))
+    wi, wl = warp_batch(img, lab, eye)
+    torch.testing.assert_close(wi, img)
+    assert torch.equal(wl, lab)
+    images, masks = crops
+    _, hist = train_segmenter(images, masks, epochs=1, steps_per_epoch=2, crop_px=32, batch=2,
+                              config=TINY, progress=False,
+                              camera_k_px=(700, 700, 64, 48))  # fmt: skip
+    assert np.isfinite(hist["loss"]).all()

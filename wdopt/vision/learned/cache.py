@@ -11,6 +11,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
+
 from .model import LearnedSegmenter
 
 ENV_VAR = "WDOPT_CACHE_DIR"
@@ -38,6 +40,25 @@ def default_data_dir() -> Path:
     if env:
         return Path(env).expanduser() / "carrotweed"
     return Path(__file__).resolve().parents[4] / "shared" / "data" / "carrotweed"
+
+
+def photo_intrinsics(width_px: int, height_px: int) -> tuple[float, float, float, float]:
+    """Return (fx, fy, cx, cy) px for training frames of this size: the Xiong 2017 rig's
+    downward camera scaled to it (the carrotweed phone photos' own intrinsics are unknown; the
+    Xiong camera is the top-down camera these models serve), for the camera-model perspective
+    augmentation of :func:`~.train.train_segmenter`."""
+    import warnings
+
+    from wdopt import rigs
+    from wdopt.vision.frame import scaled_camera
+
+    cam = rigs.load(Path(__file__).resolve().parents[3] / "rigs" / "xiong2017_laser.toml").camera
+    assert cam is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # intended: another frame size
+        c = scaled_camera(cam, width_px, height_px)
+    fx, fy, cx, cy = (float(np.asarray(v)) for v in (c.fx_px, c.fy_px, c.cx_px, c.cy_px))
+    return fx, fy, cx, cy
 
 
 def default_segmenter(

@@ -45,12 +45,20 @@ def _check_frame(frame: np.ndarray, what: str, colour: str) -> None:
 class LearnedSegmenter:
     """A trained :class:`SegmenterNet` with its config; classes 0 soil / 1 weed / 2 crop.
 
-    Inference runs in eval mode without gradients on the CPU (or ``device``).
+    Inference runs in eval mode without gradients on the CPU (or ``device``). With
+    ``nearest_output`` the classes are taken at network resolution and repeated up to the frame
+    (faster, slightly coarser edges); default: logits interpolated bilinearly.
     """
 
     def __init__(
-        self, net: SegmenterNet, config: SegmenterConfig, meta: dict | None = None
+        self,
+        net: SegmenterNet,
+        config: SegmenterConfig,
+        meta: dict | None = None,
+        *,
+        nearest_output: bool = False,
     ) -> None:
+        net.nearest_output = bool(nearest_output)
         self.net = net.eval()
         self.config = config
         self.meta = dict(meta or {})
@@ -123,7 +131,9 @@ class LearnedSegmenter:
         return p
 
     @classmethod
-    def load(cls, path: str | Path, *, device: str = "cpu") -> LearnedSegmenter:
+    def load(
+        cls, path: str | Path, *, device: str = "cpu", nearest_output: bool = False
+    ) -> LearnedSegmenter:
         """Read a model written by :meth:`save`.
 
         Raises:
@@ -152,7 +162,7 @@ class LearnedSegmenter:
         except Exception as exc:  # torch raises several kinds for a corrupt or foreign file
             raise ValueError(f"{p}: weights unreadable or not of this config "
                              f"({type(exc).__name__}: {str(exc)[:200]})") from None  # fmt: skip
-        return cls(net.to(device), config, doc.get("meta"))
+        return cls(net.to(device), config, doc.get("meta"), nearest_output=nearest_output)
 
     @staticmethod
     def load_torchscript(path: str | Path) -> torch.jit.ScriptModule:

@@ -114,7 +114,8 @@ def network_input(
 
 
 class SegmenterNet(nn.Module):
-    """UNet plus preprocessing: ``forward(bgr_uint8 (B, H, W, 3)) -> (B, H, W) uint8 classes``.
+    """UNet plus preprocessing: ``forward(bgr_uint8 (B, H, W, 3)) -> (B, H, W) uint8 classes``
+    (``nearest_output``: see ``__init__``).
 
     :meth:`logits` takes RGB in 0..1 at network resolution (what training feeds).
     """
@@ -125,6 +126,10 @@ class SegmenterNet(nn.Module):
         self.input_scale = float(config.input_scale)
         self.multiple = 2**config.depth
         self.unet = UNet(config.in_channels, config.width, config.depth)
+        # Output at frame size: logits interpolated bilinearly (default), or, with
+        # nearest_output, the network-resolution classes repeated (4 ms less per 640x480 frame,
+        # 0.004-0.007 lower IoU on carrotweed).
+        self.nearest_output = False
         self.register_buffer("mean", torch.tensor(_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(_STD).view(1, 3, 1, 1), persistent=False)
 
@@ -150,6 +155,12 @@ class SegmenterNet(nn.Module):
                     rgb, scale_factor=self.input_scale, mode="area", recompute_scale_factor=False
                 )
         out = self.logits(rgb)
-        if out.shape[2] != h or out.shape[3] != w:
-            out = F.interpolate(out, size=[h, w], mode="bilinear", align_corners=False)
+        if out.shape[2] == h and out.shape[3] == w:
+            return out.argmax(dim=1).to(torch.uint8)
+        if self.nearest_output:  # classes at network resolution, each repeated (fast)
+            cls = out.argmax(dim=1).to(torch.uint8)
+            rows = torch.arange(h, device=bgr.device) * cls.shape[1] // h
+            cols = torch.arange(w, device=bgr.device) * cls.shape[2] // w
+            return cls[:, rows][:, :, cols]
+        out = F.interpolate(out, size=[h, w], mode="bilinear", align_corners=False)
         return out.argmax(dim=1).to(torch.uint8)

@@ -17,7 +17,13 @@ import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812 (torch convention)
 
-from .augment import IGNORE, augment_batch, make_augmentation
+from .augment import (
+    IGNORE,
+    augment_batch,
+    make_augmentation,
+    rotation_homographies,
+    warp_batch,
+)
 from .data import CLASS_NAMES, UNLABELLED
 from .model import LearnedSegmenter, is_false_colour
 from .net import N_CLASSES, SegmenterConfig, SegmenterNet
@@ -55,8 +61,9 @@ def class_weights(labels: Sequence[torch.Tensor]) -> torch.Tensor:
 
 def _crops(
     xs: list[torch.Tensor], ys: list[torch.Tensor], n: int, crop: int, rng: np.random.Generator
-) -> tuple[torch.Tensor, torch.Tensor]:
-    bx, by = [], []
+) -> tuple[torch.Tensor, torch.Tensor, np.ndarray]:
+    """Return ``n`` random crops (images, labels) and their origins (x, y) in their frames."""
+    bx, by, origins = [], [], []
     for _ in range(n):
         i = int(rng.integers(len(xs)))
         h, w = ys[i].shape
@@ -65,7 +72,8 @@ def _crops(
         r, c = int(rng.integers(h - crop + 1)), int(rng.integers(w - crop + 1))
         bx.append(xs[i][:, r : r + crop, c : c + crop])
         by.append(ys[i][r : r + crop, c : c + crop])
-    return torch.stack(bx), torch.stack(by)
+        origins.append((c, r))
+    return torch.stack(bx), torch.stack(by), np.array(origins, float)
 
 
 def iou_per_class(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
@@ -92,6 +100,8 @@ def train_segmenter(
     config: SegmenterConfig | None = None,
     val: tuple[Sequence[np.ndarray], Sequence[np.ndarray]] | None = None,
     progress: bool = True,
+    camera_k_px: tuple[float, float, float, float] | None = None,
+    pose_jitter_deg: tuple[float, float] = (5.0, 3.0),
 ) -> tuple[LearnedSegmenter, dict[str, Any]]:
     """Train a segmenter on BGR ``images`` and class ``masks`` (0 soil / 1 weed / 2 crop, 255
     unlabelled: skipped by the loss).
@@ -110,6 +120,10 @@ def train_segmenter(
         config: network shape (default :class:`SegmenterConfig`).
         val: optional held-out (images, masks), scored after each epoch (loss and class IoU).
         progress: show a tqdm bar.
+        camera_k_px: the training frames' camera (fx, fy, cx, cy) at full resolution: the
+            perspective augmentation is then the camera model's rotation homographies
+            (:func:`.augment.rotation_homographies`, tilt and pan uniform in
+            +-``pose_jitter_deg``) instead of kornia's random corner shifts.
 
     Returns:
         (model, history): history holds per-epoch lists ``epoch``, ``loss``, ``time_s`` and, with
@@ -140,7 +154,12 @@ def train_segmenter(
         torch.manual_seed(seed)
         rng = np.random.default_rng(seed)
         net = SegmenterNet(cfg)
-        aug = make_augmentation()
+        aug = make_augmentation(perspective=0.0 if camera_k_px else 0.25)
+        k_net = None
+        if camera_k_px is not None:
+            s = cfg.input_scale  # pixel centres: (c + 0.5) s - 0.5
+            fx, fy, cx, cy = camera_k_px
+            k_net = (fx * s, fy * s, (cx + 0.5) * s - 0.5, (cy + 0.5) * s - 0.5)
         opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs * steps_per_epoch)
         history: dict[str, Any] = {"epoch": [], "loss": [], "time_s": []}
@@ -150,8 +169,13 @@ def train_segmenter(
             net.train()
             losses = []
             for _ in range(steps_per_epoch):
-                x, y = _crops(xs, ys, batch, crop_px, rng)
+                x, y, origins = _crops(xs, ys, batch, crop_px, rng)
                 with torch.no_grad():
+                    if k_net is not None:
+                        tilt, pan = pose_jitter_deg
+                        hom = rotation_homographies(k_net, origins, tilt_deg=tilt, pan_deg=pan,
+                                                    rng=rng)  # fmt: skip
+                        x, y = warp_batch(x, y, hom)
                     x, y = augment_batch(aug, x, y)
                 loss = F.cross_entropy(net.logits(x), y, weight=weights, ignore_index=IGNORE)
                 opt.zero_grad(set_to_none=True)
@@ -173,7 +197,9 @@ def train_segmenter(
     history["class_weights"] = weights.tolist()
     history["train_time_s"] = time.perf_counter() - t0
     meta = {"seed": seed, "epochs": epochs, "steps_per_epoch": steps_per_epoch, "crop_px": crop_px,
-            "batch": batch, "lr": lr, "train_images": len(images)}  # fmt: skip
+            "batch": batch, "lr": lr, "train_images": len(images),
+            "camera_k_px": list(camera_k_px) if camera_k_px else None,
+            "pose_jitter_deg": list(pose_jitter_deg)}  # fmt: skip
     return LearnedSegmenter(net.eval(), cfg, meta), history
 
 
