@@ -161,7 +161,7 @@ def run_fold(k: int, train: list[int], test: list[int], args: argparse.Namespace
     model, hist = train_segmenter(tr_i, tr_m, epochs=args.epochs, seed=args.seed + k,
                                   steps_per_epoch=args.steps_per_epoch, val=(te_i, te_m),
                                   config=cfg, lr=args.lr, progress=args.jobs == 1,
-                                  camera_k_px=k_px)  # fmt: skip
+                                  camera_k_px=k_px, balanced=args.balanced)  # fmt: skip
     plot_learning_curve(hist, args.out / f"curve_fold{k}.png")
     import plant_classifier  # this folder (on sys.path as the script's own)
 
@@ -211,6 +211,9 @@ def main() -> None:
                     "2.5x Xiong's 1.97 mm mean pointing error)")  # fmt: skip
     ap.add_argument("--jobs", type=int, default=1, help="folds run in parallel processes")
     ap.add_argument("--plant-steps", type=int, default=600, help="plant_cnn training steps")
+    ap.add_argument("--balanced", action="store_true",
+                    help="class-balanced crop sampling (crops centred on a pixel of a class "
+                    "drawn uniformly)")  # fmt: skip
     ap.add_argument("--camera-aug", action="store_true",
                     help="perspective augmentation by the camera model's rotation "
                     "homographies (the Xiong camera scaled to the images) instead of kornia's "

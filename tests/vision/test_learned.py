@@ -208,13 +208,14 @@ def test_train_segmenter_cli_on_a_cwfid_folder(cwfid_crops, tmp_path) -> None:
     root, images, _ = cwfid_crops
     out = tmp_path / "fc.pt"
     args = ["train-segmenter", "--data", str(root), "--out", str(out), "--epochs", "1",
-            "--steps-per-epoch", "1", "--width", "2", "--crop-px", "32", "--quiet"]  # fmt: skip
+            "--steps-per-epoch", "1", "--width", "2", "--crop-px", "32", "--balanced", "--quiet"]  # fmt: skip
     assert main(args) == 0
     doc = json.loads(Path(f"{out}.json").read_text())
     assert doc["config"]["colour"] == "false_colour" and doc["meta"]["dataset"] == "cwfid"
+    assert doc["meta"]["balanced"] is True
     assert LearnedSegmenter.load(out).predict_classes(images[0]).shape == images[0].shape[:2]
     assert main(["train-segmenter", "--data", str(tmp_path), "--out", str(out)]) == 2
-    assert main([*args[:-3], "--crop-px", "512", "--quiet"]) == 2  # crops larger than the images
+    assert main([*args[:-4], "--crop-px", "512", "--quiet"]) == 2  # crops larger than the images
 
 
 def test_demo_vision_uses_the_cached_model_and_writes_figures(monkeypatch, tmp_path, tiny):
@@ -355,3 +356,20 @@ def test_rotation_homographies_are_the_cameras_and_train(crops) -> None:
                               config=TINY, progress=False,
                               camera_k_px=(700, 700, 64, 48))  # fmt: skip
     assert np.isfinite(hist["loss"]).all()
+
+
+def test_balanced_crops_see_a_rare_class_as_often_as_the_others() -> None:
+    from wdopt.vision.learned.train import _crops
+
+    y = torch.zeros(200, 200, dtype=torch.int64)
+    y[100:120, 30:70] = 1
+    y[10:14, 180:184] = 2  # 16 px of 40,000: a rare class in a corner
+    x = torch.zeros(3, 200, 200)
+    where = [[np.flatnonzero(y.numpy().ravel() == k) for k in range(3)]]
+    rng = np.random.default_rng(0)
+    _, yb, origins = _crops([x], [y], 300, 32, rng, where)
+    share = float((yb == 2).flatten(1).any(dim=1).float().mean())
+    assert 0.25 < share < 0.42  # about a third: one class in three
+    assert ((origins >= 0) & (origins <= 200 - 32)).all()
+    _, yu, _ = _crops([x], [y], 300, 32, np.random.default_rng(0))
+    assert float((yu == 2).flatten(1).any(dim=1).float().mean()) < 0.1

@@ -288,6 +288,9 @@ def _add_train_segmenter(sub: argparse._SubParsersAction) -> None:
                    help="UNet first-level channels (default 8)")  # fmt: skip
     p.add_argument("--steps-per-epoch", type=positive_int, default=20,
                    help="batches of 8 crops per epoch (default 20)")  # fmt: skip
+    p.add_argument("--balanced", action="store_true",
+                   help="class-balanced crops (each centred on a pixel of a class drawn "
+                   "uniformly): for sets with a rare class, like cwfid's carrots")  # fmt: skip
     p.add_argument("--crop-px", type=positive_int, default=128,
                    help="side of the training crops at network resolution (half the frame's "
                    "pixels; default 128)")  # fmt: skip

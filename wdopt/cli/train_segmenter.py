@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
             config=config,
             steps_per_epoch=args.steps_per_epoch,
             crop_px=args.crop_px,
+            balanced=args.balanced,
         )
     except ValueError as exc:  # e.g. crops larger than the images
         raise CliError(f"train-segmenter: {exc}") from None

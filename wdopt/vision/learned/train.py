@@ -60,9 +60,19 @@ def class_weights(labels: Sequence[torch.Tensor]) -> torch.Tensor:
 
 
 def _crops(
-    xs: list[torch.Tensor], ys: list[torch.Tensor], n: int, crop: int, rng: np.random.Generator
+    xs: list[torch.Tensor],
+    ys: list[torch.Tensor],
+    n: int,
+    crop: int,
+    rng: np.random.Generator,
+    where: list[list[np.ndarray]] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, np.ndarray]:
-    """Return ``n`` random crops (images, labels) and their origins (x, y) in their frames."""
+    """Return ``n`` random crops (images, labels) and their origins (x, y) in their frames.
+
+    ``where`` (balanced sampling): per image, per class, the flat indices of its pixels; each
+    crop is then centred (clipped to the frame) on a pixel of a class drawn uniformly among the
+    classes the image has, so a rare class is in as many crops as a common one.
+    """
     bx, by, origins = [], [], []
     for _ in range(n):
         i = int(rng.integers(len(xs)))
@@ -70,6 +80,13 @@ def _crops(
         if h < crop or w < crop:
             raise ValueError(f"crop_px={crop} exceeds image {i}'s network size {h}x{w} px")
         r, c = int(rng.integers(h - crop + 1)), int(rng.integers(w - crop + 1))
+        if where is not None:
+            present = [px for px in where[i] if px.size]
+            if present:
+                px = present[int(rng.integers(len(present)))]
+                v, u = divmod(int(px[int(rng.integers(px.size))]), w)
+                r = min(max(v - crop // 2, 0), h - crop)
+                c = min(max(u - crop // 2, 0), w - crop)
         bx.append(xs[i][:, r : r + crop, c : c + crop])
         by.append(ys[i][r : r + crop, c : c + crop])
         origins.append((c, r))
@@ -102,6 +119,7 @@ def train_segmenter(
     progress: bool = True,
     camera_k_px: tuple[float, float, float, float] | None = None,
     pose_jitter_deg: tuple[float, float] = (5.0, 3.0),
+    balanced: bool = False,
 ) -> tuple[LearnedSegmenter, dict[str, Any]]:
     """Train a segmenter on BGR ``images`` and class ``masks`` (0 soil / 1 weed / 2 crop, 255
     unlabelled: skipped by the loss).
@@ -124,6 +142,8 @@ def train_segmenter(
             perspective augmentation is then the camera model's rotation homographies
             (:func:`.augment.rotation_homographies`, tilt and pan uniform in
             +-``pose_jitter_deg``) instead of kornia's random corner shifts.
+        balanced: centre each crop on a pixel of a class drawn uniformly (a rare class, like
+            cwfid's carrots at 1 % of the pixels, is then seen as often as the others).
 
     Returns:
         (model, history): history holds per-epoch lists ``epoch``, ``loss``, ``time_s`` and, with
@@ -148,6 +168,9 @@ def train_segmenter(
                              f"{cfg.colour!r}")  # fmt: skip
     xs, ys = _prepare(images, masks, cfg.input_scale)
     weights = class_weights(ys)
+    where = None
+    if balanced:
+        where = [[np.flatnonzero(y.numpy().ravel() == k) for k in range(N_CLASSES)] for y in ys]
     was_deterministic = torch.are_deterministic_algorithms_enabled()
     torch.use_deterministic_algorithms(True)
     try:
@@ -169,7 +192,7 @@ def train_segmenter(
             net.train()
             losses = []
             for _ in range(steps_per_epoch):
-                x, y, origins = _crops(xs, ys, batch, crop_px, rng)
+                x, y, origins = _crops(xs, ys, batch, crop_px, rng, where)
                 with torch.no_grad():
                     if k_net is not None:
                         tilt, pan = pose_jitter_deg
@@ -199,7 +222,7 @@ def train_segmenter(
     meta = {"seed": seed, "epochs": epochs, "steps_per_epoch": steps_per_epoch, "crop_px": crop_px,
             "batch": batch, "lr": lr, "train_images": len(images),
             "camera_k_px": list(camera_k_px) if camera_k_px else None,
-            "pose_jitter_deg": list(pose_jitter_deg)}  # fmt: skip
+            "pose_jitter_deg": list(pose_jitter_deg), "balanced": balanced}  # fmt: skip
     return LearnedSegmenter(net.eval(), cfg, meta), history
 
 
