@@ -11,8 +11,8 @@ Rows, each the median of ``--repeats`` timed calls after warm-up:
   and the frozen module with ``nearest_output`` (classes at network resolution, repeated);
   beside them the classical ``xiong2017`` separator (``separators.class_mask``) and the whole
   ``Xiong2017Pipeline.process`` on the same frame;
-* batched throughput, frames/s, for batches of 32 frames (one and two threads): what sweeps and
-  trials that score many frames get.
+* batched throughput, frames/s, for batches of ``--batches`` frames (4 and 32; one and two
+  threads): what sweeps and trials that score many frames get.
 
 The frame is a carrotweed photo resized to 640x480 when ``../shared/data`` is there, else a
 synthetic field of the Xiong rig (the speed does not depend on the content). ``--model PATH``
@@ -69,7 +69,7 @@ def main() -> None:
     ap.add_argument("--model", help="a saved LearnedSegmenter (default: the user's cache)")
     ap.add_argument("--random", action="store_true", help="an untrained net of the default shape")
     ap.add_argument("--repeats", type=int, default=30)
-    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--batches", type=int, nargs="+", default=[4, 32])
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
     args = ap.parse_args()
@@ -100,7 +100,6 @@ def main() -> None:
               f"{batch / s:8.1f} frames/s", flush=True)  # fmt: skip
 
     x1 = torch.from_numpy(frame[None].copy()).to(args.device)
-    xb = x1.repeat(args.batch, 1, 1, 1)
     frozen = seg.inference_module()
     nearest = LearnedSegmenter(copy.deepcopy(seg.net), seg.config, nearest_output=True)
     frozen_nearest = nearest.inference_module()
@@ -108,24 +107,18 @@ def main() -> None:
         loaded = LearnedSegmenter.load_torchscript(seg.export_torchscript(Path(tmp) / "m.ts"))
         if cuda:
             loaded = loaded.to(args.device)
-    for threads in (1,) if cuda else (1, 2):
-        torch.set_num_threads(threads)
-        with torch.inference_mode():
-            if threads == 1:
-                add("learned eager", 1, 1, median_s(lambda: seg.net(x1), args.repeats, sync))
-                add("learned frozen TorchScript", 1, 1,
-                    median_s(lambda: frozen(x1), args.repeats, sync))  # fmt: skip
-                add("learned frozen, nearest output", 1, 1,
-                    median_s(lambda: frozen_nearest(x1), args.repeats, sync))  # fmt: skip
-                add("learned exported file (jit.load)", 1, 1,
-                    median_s(lambda: loaded(x1), args.repeats, sync))  # fmt: skip
-                add("learned predict_classes (numpy)", 1, 1,
-                    median_s(lambda: seg.predict_classes(frame), args.repeats, sync))  # fmt: skip
-            add("learned frozen TorchScript", threads, args.batch,
-                median_s(lambda: frozen(xb), max(3, args.repeats // 6), sync))  # fmt: skip
+    # Batch-1 variants, timed in interleaved rounds (one call of each per round) so that the
+    # shared machine's drift affects them alike; medians over the rounds.
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    single: dict[str, Any] = {
+        "learned eager": lambda: seg.net(x1),
+        "learned frozen TorchScript": lambda: frozen(x1),
+        "learned frozen, nearest output": lambda: frozen_nearest(x1),
+        "learned exported file (jit.load)": lambda: loaded(x1),
+        "learned predict_classes (numpy)": lambda: seg.predict_classes(frame),
+    }
     if not cuda:
-        torch.set_num_threads(1)
-        cv2.setNumThreads(1)
         from wdopt import rigs
         from wdopt.vision import Xiong2017Pipeline, scaled_camera, separators
 
@@ -133,14 +126,30 @@ def main() -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a photo is not the rig's frame
             pipe = Xiong2017Pipeline(scaled_camera(cam, 640, 480))
-        add(
-            "xiong2017 class mask (classical)",
-            1,
-            1,
-            median_s(lambda: separators.class_mask("xiong2017", frame, pipe), args.repeats),
+        single["xiong2017 class mask (classical)"] = lambda: separators.class_mask(
+            "xiong2017", frame, pipe
         )
-        add("xiong2017 process (classical)", 1, 1,
-            median_s(lambda: pipe.process(frame), args.repeats))  # fmt: skip
+        single["xiong2017 process (classical)"] = lambda: pipe.process(frame)
+    times: dict[str, list[float]] = {k: [] for k in single}
+    with torch.inference_mode():
+        for fn in single.values():
+            for _ in range(3):
+                fn()
+        for _ in range(args.repeats):
+            for name, fn in single.items():
+                t0 = time.perf_counter()
+                fn()
+                if sync is not None:
+                    sync()
+                times[name].append(time.perf_counter() - t0)
+        for name, ts in times.items():
+            add(name, 1, 1, float(np.median(ts)))
+        for threads in (1,) if cuda else (1, 2):
+            torch.set_num_threads(threads)
+            for batch in args.batches:
+                xb = x1.repeat(batch, 1, 1, 1)
+                add("learned frozen TorchScript", threads, batch,
+                    median_s(lambda b=xb: frozen(b), max(3, args.repeats // 6), sync))  # fmt: skip
     doc = {"device": args.device, "frame": source, "config": seg.config.to_dict(), "rows": rows,
            "torch": torch.__version__}  # fmt: skip
     if cuda:

@@ -208,7 +208,8 @@ def test_train_segmenter_cli_on_a_cwfid_folder(cwfid_crops, tmp_path) -> None:
     root, images, _ = cwfid_crops
     out = tmp_path / "fc.pt"
     args = ["train-segmenter", "--data", str(root), "--out", str(out), "--epochs", "1",
-            "--steps-per-epoch", "1", "--width", "2", "--crop-px", "32", "--balanced", "--quiet"]  # fmt: skip
+            "--steps-per-epoch", "1", "--width", "2", "--crop-px", "32", "--balanced",
+            "--quiet"]  # fmt: skip
     assert main(args) == 0
     doc = json.loads(Path(f"{out}.json").read_text())
     assert doc["config"]["colour"] == "false_colour" and doc["meta"]["dataset"] == "cwfid"
