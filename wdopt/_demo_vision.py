@@ -20,14 +20,6 @@ _COLOURS = np.array([[40, 40, 40], [40, 40, 230], [40, 200, 40]], np.uint8)
 _DEMO_IMAGES = ("IMG_3474", "IMG_3476")
 
 
-def _iou(pred: np.ndarray, true: np.ndarray) -> list[float]:
-    out = []
-    for k in range(3):
-        union = int(((pred == k) | (true == k)).sum())
-        out.append(int(((pred == k) & (true == k)).sum()) / union if union else float("nan"))
-    return out
-
-
 def run_vision(
     out: Path,
     echo: Callable[[str], object],
@@ -45,6 +37,7 @@ def run_vision(
         default_weights_path,
     )
     from wdopt.vision.learned.data import load_carrotweed
+    from wdopt.vision.learned.train import iou_per_class
 
     data = Path(data_dir) if data_dir is not None else default_data_dir()
     if not (data / "class_masks").is_dir():
@@ -72,7 +65,8 @@ def run_vision(
         cv2.imwrite(str(path), cv2.hconcat(panels))
         written.append(path)
         for sep_name, pred in (("xiong2017", classical), ("learned", learned)):
-            iou = _iou(pred, lab)
-            lines.append(f"| {name} | {sep_name} | {iou[0]:.3f} | {iou[1]:.3f} | {iou[2]:.3f} |")
+            iou = iou_per_class(pred, lab)
+            lines.append(f"| {name} | {sep_name} | {iou['soil']:.3f} | {iou['weed']:.3f} | "
+                         f"{iou['crop']:.3f} |")  # fmt: skip
         echo(f"vision: {path} (photo | truth | xiong2017 | learned)")
     return written, lines

@@ -38,14 +38,20 @@ _MIN_ENTRY_SIZE_BYTES = -1  # -1: no size threshold, and JAX does not override i
 _CACHE_SUFFIX = "-cache"  # JAX's entry file name is <key>-cache (jax._src.lru_cache)
 
 
-def cache_dir() -> Path:
-    """Return the folder of JAX's compiled programs (created by :func:`enable`, not here)."""
+def cache_root() -> Path:
+    """Return wdopt's folder in the user's cache: ``$WDOPT_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/wdopt``, else ``~/.cache/wdopt`` (JAX's programs, the segmenter weights)."""
     root = os.environ.get(ENV_VAR)
     if not root:
         xdg = os.environ.get("XDG_CACHE_HOME")
         base = Path(xdg) if xdg else Path.home() / ".cache"
         root = str(base / "wdopt")
-    return Path(root).expanduser() / "jax"
+    return Path(root).expanduser()
+
+
+def cache_dir() -> Path:
+    """Return the folder of JAX's compiled programs (created by :func:`enable`, not here)."""
+    return cache_root() / "jax"
 
 
 def enable(path: str | Path | None = None) -> Path:

@@ -15,7 +15,6 @@ import numpy as np
 
 from .model import LearnedSegmenter
 
-ENV_VAR = "WDOPT_CACHE_DIR"
 DATA_ENV_VAR = "WDOPT_DATA_DIR"
 # Default training length: about six minutes on one core (the CV study: held-out IoU still
 # rising at 24 epochs, flat by 60).
@@ -25,12 +24,9 @@ DEFAULT_SEED = 0
 
 def default_weights_path() -> Path:
     """Return where the default model's weights live (its config beside it, ``.json``)."""
-    root = os.environ.get(ENV_VAR)
-    if not root:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        base = Path(xdg) if xdg else Path.home() / ".cache"
-        root = str(base / "wdopt")
-    return Path(root).expanduser() / "segmenter" / "carrotweed.pt"
+    from wdopt._jax_cache import cache_root
+
+    return cache_root() / "segmenter" / "carrotweed.pt"
 
 
 def default_data_dir() -> Path:
